@@ -1,0 +1,27 @@
+# Quick start: `make run` (the main job) and `make test`. Both create .venv and install what is missing.
+SHELL := /bin/bash
+VENV := .venv
+STAMP := $(VENV)/.installed
+BIN := $(VENV)/bin
+
+.PHONY: setup run test bench lint clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml scripts/bootstrap.sh
+	bash scripts/bootstrap.sh
+
+run: setup
+	$(BIN)/sgtm demo --out $${SGTM_DEMO_OUT:-runs/demo}
+
+test: setup
+	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} -q
+
+bench: setup
+	$(BIN)/sgtm bench sim
+
+lint: setup
+	$(BIN)/ruff check server tests
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

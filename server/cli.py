@@ -1,0 +1,179 @@
+"""The ``sgtm`` command line: simulated scenes, knot topology of saved cables, benchmarks and the demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+
+class CliError(Exception):
+    """A problem with the user's input, reported as one line without a traceback."""
+
+
+def _scene(args: argparse.Namespace) -> int:
+    from server.sim import scene_files, tiers
+
+    progress = None if args.json else _stderr_progress
+    try:
+        state = tiers.generate(args.tier, args.seed, knot=args.knot, tightness=args.tightness,
+                               position=args.position, separation=args.separation, progress=progress)
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    except tiers.StartStateError as e:
+        raise CliError(str(e)) from e
+    summary = state.summary()
+    if args.out:
+        out = Path(args.out)
+        scene_files.write_scene(out, state)
+        summary["out"] = str(out)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_scene(summary)
+    return 0
+
+
+def _stderr_progress(attempt: int, total: int, note: str) -> None:
+    print(f"  attempt {attempt}/{total}: {note}", file=sys.stderr, flush=True)
+
+
+def _print_scene(summary: dict) -> None:
+    topo = summary["topology"]
+    spec = summary["spec"]
+    knots = ", ".join(f"{k['tightness']} {k['kind']}" for k in spec["knots"]) or "none"
+    print(f"tier {summary['tier']}  seed {summary['seed']}  knots: {knots}"
+          + (f"  position: {spec['position']}" if spec.get("position") else "")
+          + (f"  separation: {spec['separation']}" if spec.get("separation") else ""))
+    print(f"cable: {summary['n_vertices']} vertices, {summary['length_m']:.3f} m "
+          f"(settled in {summary['sim_time_s']:.2f} s sim, {summary['attempts']} attempt(s))")
+    print(f"topology: {topo['knot_type']}  |Δ(-1)| = {topo['determinant']}  |Δ(ω)| = {topo['alexander_omega']:.3f}"
+          f"  knots: {topo['n_knots']}")
+    for a, b, t in topo["intervals"]:
+        print(f"  knot {t} on s ∈ [{a:.3f}, {b:.3f}]")
+    if "out" in summary:
+        print(f"wrote {summary['out']}/cable.npy and scene.json")
+
+
+def _load_curve(path: Path) -> np.ndarray:
+    if not path.exists():
+        raise ValueError("no such file")
+    if path.suffix == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except Exception as e:  # numpy raises several types for corrupt files
+            raise ValueError(f"unreadable .npy file ({e.__class__.__name__})") from e
+    elif path.suffix == ".json":
+        try:
+            arr = np.asarray(json.loads(path.read_text()), dtype=np.float64)
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise ValueError(f"invalid JSON ({e})") from e
+        except (TypeError, ValueError) as e:
+            raise ValueError("JSON must be a list of [x, y, z] points") from e
+    else:
+        raise ValueError(f"unsupported file type {path.suffix or '(none)'}; expected .npy or .json")
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"expected numbers, got dtype {arr.dtype}")
+    return arr
+
+
+def _topology(args: argparse.Namespace) -> int:
+    from server.sim import topology
+
+    failed = 0
+    for name in args.files:
+        path = Path(name)
+        try:
+            pts = topology.validate_curve(_load_curve(path))
+            result = {"file": name, **topology.analyze(pts).to_dict()}
+        except ValueError as e:
+            print(f"sgtm topology: {name}: {e}", file=sys.stderr)
+            failed += 1
+            continue
+        if args.json:
+            print(json.dumps(result), flush=True)
+        else:
+            ivs = ", ".join(f"[{a:.3f}, {b:.3f}] {t}" for a, b, t in result["intervals"]) or "none"
+            print(f"{name}: {result['knot_type']} (|Δ(-1)| = {result['determinant']}, "
+                  f"|Δ(ω)| = {result['alexander_omega']:.3f}); knots: {ivs}", flush=True)
+    return 1 if failed else 0
+
+
+def _bench_sim(args: argparse.Namespace) -> int:
+    from server.sim import bench
+
+    figures = bench.run(progress=not args.json)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for line in bench.describe(figures):
+            print(line)
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """Until the service exists, ``make run`` builds a tier-1 start state and writes it to a folder."""
+    from server.sim import scene_files, tiers
+
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="sgtm-demo-"))
+    print(f"building a tier-1 start state (seed {args.seed}) ...", flush=True)
+    state = tiers.generate(1, args.seed, progress=_stderr_progress)
+    scene_files.write_scene(out, state)
+    summary = state.summary()
+    summary["out"] = str(out)
+    _print_scene(summary)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sgtm", description="SGTM cable untangling: simulator and tools.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("sim", help="simulator commands").add_subparsers(dest="sim_command", required=True)
+    sc = sim.add_parser("scene", help="build and settle a start state of the paper's tiers")
+    sc.add_argument("--tier", type=int, required=True, choices=(0, 1, 2))
+    sc.add_argument("--seed", type=int, required=True)
+    sc.add_argument("--knot", choices=("overhand", "figure8"))
+    sc.add_argument("--tightness", choices=("loose", "dense"))
+    sc.add_argument("--position", choices=("side", "mid", "center"))
+    sc.add_argument("--separation", choices=("near", "far"))
+    sc.add_argument("--out", help="folder to write cable.npy and scene.json into")
+    sc.add_argument("--json", action="store_true", help="print one JSON object")
+    sc.set_defaults(func=_scene)
+
+    tp = sub.add_parser("topology", help="knot type and knot intervals of saved cables")
+    tp.add_argument("files", nargs="+", help=".npy (N x 3) or .json ([[x, y, z], ...]) files")
+    tp.add_argument("--json", action="store_true", help="one JSON object per file, one per line")
+    tp.set_defaults(func=_topology)
+
+    bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
+    bs = bench.add_parser("sim", help="physics real-time factor, topology and start-state timings")
+    bs.add_argument("--json", action="store_true")
+    bs.set_defaults(func=_bench_sim)
+
+    demo = sub.add_parser("demo", help="build a tier-1 start state and write it to a folder")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--out")
+    demo.set_defaults(func=_demo)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except CliError as e:
+        print(f"sgtm: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sgtm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
