@@ -38,11 +38,12 @@ class CableConfig:
     poisson: float = 0.3
     elastic_damping: float = 0.005
     friction: float = 0.3
-    contact_solref: tuple[float, float] = (0.006, 1.0)
-    contact_solimp: tuple[float, float, float] = (0.95, 0.99, 0.0005)
-    # The default edge equality is far too soft under gripper loads (design/simulation.md, measured settings).
-    edge_solref: tuple[float, float] = (0.004, 1.0)
-    edge_solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
+    contact_solref: tuple[float, float] = (0.005, 1.0)  # 2 x timestep, the stiffest MuJoCo allows
+    contact_solimp: tuple[float, float, float] = (0.99, 0.9999, 0.001)
+    # The default edge equality is far too soft under gripper loads: near-hard impedance keeps the length within
+    # 0.2 % at 2.4 N of tension (measured; 1.9 % with solimp 0.99, 0.999).
+    edge_solref: tuple[float, float] = (0.005, 1.0)
+    edge_solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
     connectors: tuple[ConnectorConfig, ConnectorConfig] = field(
         default=(
             ConnectorConfig("usb_a", radius_m=0.0065, n_vertices=2, mass_kg=0.006),

@@ -111,7 +111,7 @@ def equality_xml(arm: Arm, anchor_body: str, twist_joint: str) -> str:
     n = arm.value
     return (
         f'<connect name="{n}_pinch" body1="{n}_wrist" body2="{anchor_body}" anchor="0 0 0" active="false" '
-        f'solref="0.004 1" solimp="0.99 0.999 0.001"/>'
+        f'solref="0.005 1" solimp="0.99 0.999 0.001"/>'
         f'<joint name="{n}_twist" joint1="{twist_joint}" joint2="{n}_wrist" polycoef="0 0 0 0 0" active="false" '
         f'solref="0.01 1"/>'
     )

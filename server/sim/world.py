@@ -41,7 +41,7 @@ class WorldConfig:
     cable: CableConfig = field(default_factory=CableConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     table: TableConfig = field(default_factory=TableConfig)
-    timestep_s: float = 0.003
+    timestep_s: float = 0.0025  # with 5 ms contacts: 8/8 loose knots kept when pulled 2.52 m apart (4/8 at 3 ms)
     # Fast cable (a drop, a release from height) tunnels through itself at 3 ms: above this speed the world steps
     # at 1 ms with stiffer self-contact (measured: 8/8 drops from 1.5 m stay unknotted, 3/8 at 3 ms).
     fast_speed_mps: float = 1.0
@@ -51,6 +51,10 @@ class WorldConfig:
     solver: str = "Newton"
     iterations: int = 50
     tolerance: float = 1e-6
+    # Elliptic friction cones with impratio 10 stop the soft-contact creep of a resting cable (measured: the end of
+    # a settled cable crept 18.7 mm in 3 s with pyramidal cones, 1.2 mm with these).
+    cone: str = "elliptic"
+    impratio: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ def build_model(cfg: WorldConfig) -> mujoco.MjModel:
     xml = f"""
 <mujoco model="sgtm_workspace">
   <option timestep="{cfg.timestep_s}" integrator="discrete" solver="{cfg.solver}" tolerance="{cfg.tolerance}"
-          iterations="{cfg.iterations}"/>
+          iterations="{cfg.iterations}" cone="{cfg.cone}" impratio="{cfg.impratio}"/>
   <option><flag filterparent="disable"/></option>
   <visual><global offwidth="1280" offheight="960"/></visual>
   <worldbody>
