@@ -32,7 +32,9 @@ class CableConfig:
 
     length_m: float = 2.7  # paper §V-B
     radius_m: float = 0.0025
-    n_vertices: int = 151  # 18 mm edges: throughput; 201 for fidelity (design/simulation.md §4.1)
+    # 13.5 mm edges. Measured: loose and dense knots pulled 2.52 m apart by their ends kept their type 12/12 at
+    # N = 201 and 7/12 at N = 151 (18 mm edges let tight strands slip through each other); piled RTF 2.3 vs 3.2.
+    n_vertices: int = 201
     mass_kg: float = 0.07
     young_pa: float = 6e6  # EI = E·πr⁴/4 ≈ 1.8e-4 N·m², keeps loose loops open on the table
     poisson: float = 0.3
@@ -40,6 +42,7 @@ class CableConfig:
     friction: float = 0.3
     contact_solref: tuple[float, float] = (0.005, 1.0)  # 2 x timestep, the stiffest MuJoCo allows
     contact_solimp: tuple[float, float, float] = (0.99, 0.9999, 0.001)
+    contact_margin_m: float = 0.0  # > 0 thickens the collision rod: a buffer against tunnelling (10/12 at 1 mm)
     # The default edge equality is far too soft under gripper loads: near-hard impedance keeps the length within
     # 0.2 % at 2.4 N of tension (measured; 1.9 % with solimp 0.99, 0.999).
     edge_solref: tuple[float, float] = (0.005, 1.0)
@@ -73,6 +76,7 @@ def flexcomp_xml(cfg: CableConfig, z0: float) -> str:
     <flexcomp name="cable" type="grid" dim="1" count="{cfg.n_vertices} 1 1" spacing="{cfg.spacing_m:.9g} 1 1"
               pos="0 0 {z0:g}" radius="{cfg.radius_m:g}" mass="{cfg.mass_kg:g}" rgba="0.8 0.8 0.8 1">
       <contact selfcollide="auto" condim="3" friction="{cfg.friction:g}" contype="{mask}" conaffinity="{mask}"
+               margin="{cfg.contact_margin_m:g}"
                solref="{_fmt(cfg.contact_solref)}" solimp="{_fmt(cfg.contact_solimp)}"/>
       <edge equality="true" solref="{_fmt(cfg.edge_solref)}" solimp="{_fmt(cfg.edge_solimp)}"/>
       <elasticity young="{cfg.young_pa:g}" poisson="{cfg.poisson:g}" damping="{cfg.elastic_damping:g}"/>
@@ -93,6 +97,8 @@ def add_connectors(spec: mujoco.MjSpec, cfg: CableConfig) -> None:
             geom.contype = TABLE_BIT | CAGE_BIT
             geom.conaffinity = TABLE_BIT | CAGE_BIT
             geom.friction = [cfg.friction, 0.005, 0.0001]
+            geom.solref = list(cfg.contact_solref)
+            geom.solimp = [*cfg.contact_solimp, 0.5, 2.0]
             geom.rgba = [0.2, 0.2, 0.25, 1] if k == 0 else [0.85, 0.85, 0.85, 1]
 
 

@@ -40,6 +40,9 @@ class GripperConfig:
     ring_capsule_radius_m: float = 0.003  # >= 3 mm so the 2.5 mm cable cannot tunnel through
     ring_gap_m: float = 0.008  # inner opening of the closed cage
     ring_friction: float = 0.2  # a little friction so a hanging loop does not drain through the cage
+    # Stiff ring contacts (MuJoCo's default 20 ms is soft enough for a plug to squeeze through the cage).
+    contact_solref: str = "0.005 1"
+    contact_solimp: str = "0.99 0.9999 0.001"
     force_range_n: float = 400.0
     home_left: tuple[float, float, float] = (0.30, 0.35, 0.40)
     home_right: tuple[float, float, float] = (0.30, -0.35, 0.40)
@@ -62,8 +65,8 @@ def gripper_xml(arm: Arm, cfg: GripperConfig) -> str:
     ]
     ring_geoms = "\n".join(
         f'<geom name="{n}_ring_{k}" type="capsule" fromto="{a} {b}" size="{r}" contype="{CAGE_BIT}" '
-        f'conaffinity="{CAGE_BIT}" friction="{cfg.ring_friction} 0.005 0.0001" mass="0" rgba="0.9 0.9 0.9 1" '
-        f'group="1"/>'
+        f'conaffinity="{CAGE_BIT}" friction="{cfg.ring_friction} 0.005 0.0001" solref="{cfg.contact_solref}" '
+        f'solimp="{cfg.contact_solimp}" mass="0" rgba="0.9 0.9 0.9 1" group="1"/>'
         for k, (a, b) in enumerate(ring)
     )
     big = 10.0

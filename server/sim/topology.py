@@ -385,30 +385,32 @@ def _all_known(name: str) -> bool:
     return all(f in _PRIME for f in _factors(name))
 
 
-def _completes(p: np.ndarray, start: int, b: int, remaining: str, cfg: TopologyConfig) -> str | None:
+def _completes(p: np.ndarray, start: int, b: int, remaining: str, cfg: TopologyConfig,
+               strict: bool = True) -> str | None:
     """The knot that p[start..b] completes, if it is a prime factor of ``remaining`` and the rest of the cable
-    holds exactly the other factors; None otherwise."""
+    holds exactly the other factors (or, not ``strict``, any knot at all); None otherwise."""
     t = _type(p, start, b, cfg)
     if t == "0_1":
         return None
-    if not _all_known(remaining):
+    if not strict or not _all_known(remaining):
         return t
     if t in _factors(remaining) and (b == len(p) - 1 or _type(p, b, len(p) - 1, cfg) == _without(remaining, t)):
         return t
     return None
 
 
-def _next_interval_end(p: np.ndarray, start: int, remaining: str, cfg: TopologyConfig) -> tuple[int, str] | None:
+def _next_interval_end(p: np.ndarray, start: int, remaining: str, cfg: TopologyConfig,
+                       strict: bool = True) -> tuple[int, str] | None:
     """Smallest b completing a knot from ``start``: a coarse scan, then the exact index inside the stride."""
     n = len(p)
     mn = cfg.min_interval_vertices
     stride = max(1, n // 50)
     prev = start + mn - 1
     for b in [*range(start + mn, n - 1, stride), n - 1]:
-        t = _completes(p, start, b, remaining, cfg)
+        t = _completes(p, start, b, remaining, cfg, strict)
         if t is not None:
             for bb in range(prev + 1, b):
-                tt = _completes(p, start, bb, remaining, cfg)
+                tt = _completes(p, start, bb, remaining, cfg, strict)
                 if tt is not None:
                     return bb, tt
             return b, t
@@ -440,6 +442,11 @@ def knot_intervals(points: np.ndarray, cfg: TopologyConfig = TopologyConfig()) -
     remaining = _type(p, 0, n - 1, cfg)
     while remaining != "0_1" and start < n - mn:
         found = _next_interval_end(p, start, remaining, cfg)
+        strict = found is not None
+        if not strict:
+            # Knots that are not separable along the cable (a tail threaded through another knot): take the first
+            # knotted sub-arc, whatever its type, so a knotted cable always has an interval.
+            found = _next_interval_end(p, start, remaining, cfg, strict=False)
         if found is None:
             break
         b, t = found
@@ -449,7 +456,7 @@ def knot_intervals(points: np.ndarray, cfg: TopologyConfig = TopologyConfig()) -
         b = next((e for e in range(a + mn, n) if _type(p, a, e, cfg) == t), b)
         a = _last_start(p, b, a, t, cfg)
         out.append((a, b, t))
-        remaining = _without(remaining, t) if _all_known(remaining) else "0_1"
+        remaining = _without(remaining, t) if strict and _all_known(remaining) else _type(p, b, n - 1, cfg)
         start = b
     return out
 

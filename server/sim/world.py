@@ -95,6 +95,7 @@ def build_model(cfg: WorldConfig) -> mujoco.MjModel:
   <visual><global offwidth="1280" offheight="960"/></visual>
   <worldbody>
     <geom name="table" type="box" pos="{cx} {cy} -0.02" size="{hx} {hy} 0.02" friction="{t.friction} 0.005 0.0001"
+          solref="{cfg.cable.contact_solref[0]} 1" solimp="0.99 0.9999 0.001"
           contype="{TABLE_BIT}" conaffinity="{TABLE_BIT}" rgba="0.05 0.05 0.05 1"/>
     <geom name="floor" type="plane" pos="0 0 {t.floor_z_m}" size="3 3 0.1" contype="{TABLE_BIT}"
           conaffinity="{TABLE_BIT}" rgba="0.3 0.3 0.3 1"/>
@@ -288,17 +289,7 @@ class World:
             m.eq_data[h.eq_id, 0:3] = offset
             m.eq_data[h.eq_id, 3:6] = 0.0
             d.eq_active[h.eq_id] = 1
-            # Hold the twist of the edge at the grasp; couple it to the wrist when that edge is near vertical,
-            # where the wrist axis and the cable axis coincide.
-            k = min(i, self.cable.n - 2)
-            jt = int(self.cable.twist_joint_ids[k])
-            wrist_q = float(d.qpos[h.qpos_adr[3]])
-            tangent = self.cable_tangent(i)
-            gain = float(np.sign(tangent[2])) if abs(tangent[2]) > 0.7 else 0.0
-            m.eq_obj1id[h.twist_eq_id] = jt
-            m.eq_data[h.twist_eq_id, :5] = 0.0
-            m.eq_data[h.twist_eq_id, 0] = float(d.qpos[self.cable.twist_qpos_adr[k]]) - gain * wrist_q
-            m.eq_data[h.twist_eq_id, 1] = gain
+            self._couple_twist(arm, i)
             d.eq_active[h.twist_eq_id] = 1
         else:
             d.eq_active[h.eq_id] = 0
@@ -325,6 +316,25 @@ class World:
         self.set_grip(arm, grip)
         return MotionReport(True, False, r1.duration_s + r2.duration_s,
                             {a: max(r1.peak_force_n[a], r2.peak_force_n[a]) for a in Arm})
+
+    def _couple_twist(self, arm: Arm, i: int) -> None:
+        """Hold the twist of the pinched edge; tie it to the wrist angle while that edge is near vertical, where
+        the wrist axis and the cable axis coincide. Re-evaluated before every motion, keeping the twist continuous.
+        """
+        h = self.grippers[arm]
+        m, d = self.model, self.data
+        k = min(i, self.cable.n - 2)
+        wrist_q = float(d.qpos[h.qpos_adr[3]])
+        tangent = self.cable_tangent(i)
+        gain = float(np.sign(tangent[2])) if abs(tangent[2]) > 0.7 else 0.0
+        m.eq_obj1id[h.twist_eq_id] = int(self.cable.twist_joint_ids[k])
+        m.eq_data[h.twist_eq_id, :5] = 0.0
+        m.eq_data[h.twist_eq_id, 0] = float(d.qpos[self.cable.twist_qpos_adr[k]]) - gain * wrist_q
+        m.eq_data[h.twist_eq_id, 1] = gain
+
+    def total_twist(self) -> float:
+        """Sum of the rod's edge twist angles (rad): how much twist the cable stores."""
+        return float(self.data.qpos[self.cable.twist_qpos_adr].sum())
 
     def pinched_vertex(self, arm: Arm) -> int | None:
         """Index of the vertex a pinching gripper holds, or None."""
@@ -389,6 +399,10 @@ class World:
             return False
 
         check = over_limit if force_limit_n is not None else None
+        for arm in setpoints:
+            v = self.pinched_vertex(arm)
+            if v is not None:
+                self._couple_twist(arm, v)
         for i in range(n_samples):
             for arm, sp in setpoints.items():
                 self.set_target(arm, sp[i])

@@ -1,0 +1,73 @@
+"""The paper's start states (§V-A): every tier variant yields the requested knots, settled, inside the workspace."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from server.sim import tiers
+from server.sim.world import WorldConfig
+
+SEEDS = (0, 1)
+
+
+def check(state: tiers.StartState, expected: list[str]) -> None:
+    p = state.points
+    t = WorldConfig().table
+    assert sorted(k for _, _, k in state.topology.intervals) == sorted(expected)
+    assert state.topology.n_knots == len(expected)
+    assert (p[:, 0] >= t.workspace_x_m[0]).all() and (p[:, 0] <= t.workspace_x_m[1]).all()
+    assert (p[:, 1] >= t.workspace_y_m[0]).all() and (p[:, 1] <= t.workspace_y_m[1]).all()
+    assert (p[:, 2] > -0.001).all() and (p[:, 2] < 0.1).all()  # on the table
+    assert float(np.abs(state.world.cable.velocities(state.world.data)).max()) < 0.02  # settled
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_tier0_is_an_unknotted_pile(seed):
+    state = tiers.generate(0, seed)
+    check(state, [])
+    assert state.topology.untangled
+
+
+@pytest.mark.parametrize(
+    ("knot", "tightness", "position", "seed"),
+    [(*v, s) for v in itertools.product(("overhand", "figure8"), tiers.TIGHTNESS, tiers.POSITIONS) for s in SEEDS],
+)
+def test_tier1_has_the_requested_knot(knot, tightness, position, seed):
+    state = tiers.generate(1, seed, knot=knot, tightness=tightness, position=position)
+    check(state, [tiers.KNOTS[knot]])
+    assert state.spec.position == position
+    # The knot sits where the position asks, measured from the endpoint the spec names.
+    a, b, _ = state.topology.intervals[0]
+    centre_m = (a + b) / 2 * 2.7
+    from_end = centre_m if state.spec.from_end == 0 else 2.7 - centre_m
+    lo, hi = {"side": (0.0, 0.55), "mid": (0.45, 1.05), "center": (1.15, 1.8)}[position]
+    assert lo <= from_end <= hi
+
+
+@pytest.mark.parametrize(
+    ("knot", "tightness", "separation", "seed"),
+    [(*v, s) for v in itertools.product(("overhand", "figure8"), tiers.TIGHTNESS, tiers.SEPARATIONS) for s in SEEDS],
+)
+def test_tier2_has_two_knots_at_the_requested_separation(knot, tightness, separation, seed):
+    state = tiers.generate(2, seed, knot=knot, tightness=tightness, separation=separation)
+    check(state, [tiers.KNOTS[knot]] * 2)
+    (a1, b1, _), (a2, b2, _) = state.topology.intervals
+    centres = abs((a2 + b2) - (a1 + b1)) / 2 * 2.7
+    gap = (a2 - b1) * 2.7
+    if separation == "near":
+        assert gap < 0.75
+    else:
+        assert centres > 1.4  # knot cores sit 1.5 m apart; the minimal intervals are a little inside them
+
+
+def test_mixed_knot_types_are_sampled_in_tier2():
+    kinds = {tuple(k.kind for k in tiers.sample_spec(2, s).knots) for s in range(40)}
+    assert ("overhand", "figure8") in kinds or ("figure8", "overhand") in kinds
+
+
+def test_bad_overrides_are_rejected_with_the_choices():
+    with pytest.raises(ValueError, match="overhand, figure8"):
+        tiers.sample_spec(1, 0, knot="bowline")
+    with pytest.raises(ValueError, match="tier must be"):
+        tiers.sample_spec(3, 0)

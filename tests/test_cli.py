@@ -1,0 +1,74 @@
+"""The `sgtm` command line, run as a user would: a subprocess, exit codes, JSON on stdout, errors on stderr."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from server.sim import curves
+
+SGTM = [sys.executable, "-m", "server.cli"]
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*SGTM, *args], capture_output=True, text=True, timeout=600)
+
+
+def test_sim_scene_json_and_files(tmp_path):
+    out = tmp_path / "scene"
+    res = run("sim", "scene", "--tier", "1", "--seed", "3", "--knot", "overhand", "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    obj = json.loads(res.stdout)
+    assert obj["tier"] == 1 and obj["seed"] == 3
+    assert obj["n_vertices"] == 201
+    assert obj["length_m"] == pytest.approx(2.7, rel=0.01)
+    topo = obj["topology"]
+    assert topo["knot_type"] == "3_1" and topo["n_knots"] == 1
+    a, b, t = topo["intervals"][0]
+    assert 0 <= a < b <= 1 and t == "3_1"
+    cable = np.load(out / "cable.npy")
+    assert cable.shape == (201, 3) and cable.dtype == np.float64
+    scene = json.loads((out / "scene.json").read_text())
+    assert scene["topology"] == topo
+    # The saved cable reads back with the same topology.
+    again = run("topology", str(out / "cable.npy"), "--json")
+    assert again.returncode == 0
+    assert json.loads(again.stdout)["knot_type"] == "3_1"
+
+
+def test_topology_reports_bad_files_and_keeps_going(tmp_path):
+    good = tmp_path / "good.json"
+    core = curves.knot_core("overhand", 0.13, 0.0025)
+    up = np.array([0.0, 0.05, 0.0])
+    knot = np.vstack([core[0] + up + [0.4, 0, 0], core[0] + up, core, core[-1] + up, core[-1] + up - [0.4, 0, 0]])
+    good.write_text(json.dumps((knot * 100).tolist()))  # centimetres: units do not matter
+    short = tmp_path / "short.npy"
+    np.save(short, np.zeros((3, 3)))
+    nan = tmp_path / "nan.npy"
+    np.save(nan, np.full((10, 3), np.nan))
+    flat = tmp_path / "flat.npy"
+    np.save(flat, np.zeros((10, 2)))
+    junk = tmp_path / "junk.json"
+    junk.write_text("{not json")
+    res = run("topology", str(good), str(short), str(nan), str(flat), str(junk), str(tmp_path / "missing.npy"),
+              "--json")
+    assert res.returncode != 0
+    lines = [json.loads(x) for x in res.stdout.splitlines()]
+    assert len(lines) == 1
+    assert lines[0]["file"] == str(good)
+    assert set(lines[0]) >= {"knot_type", "determinant", "alexander_omega", "n_knots", "intervals", "untangled"}
+    assert lines[0]["knot_type"] == "3_1" and lines[0]["untangled"] is False
+    err = res.stderr.splitlines()
+    assert len(err) == 5
+    assert "Traceback" not in res.stderr
+    for path, word in ((short, "at least 4"), (nan, "NaN"), (flat, "N x 3"), (junk, "invalid JSON"),
+                       (tmp_path / "missing.npy", "no such file")):
+        assert any(str(path) in line and word in line for line in err), (path, err)
+
+
+def test_bad_arguments_get_a_usage_error_not_a_traceback():
+    res = run("sim", "scene", "--tier", "5", "--seed", "0")
+    assert res.returncode == 2
+    assert "invalid choice" in res.stderr and "Traceback" not in res.stderr
