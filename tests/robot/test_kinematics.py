@@ -66,7 +66,7 @@ def test_unreachable_targets_raise_a_typed_fault(target):
 
 
 def test_solutions_at_a_joint_limit_are_refused():
-    wary = ArmKinematics("left", KinematicsConfig(joint_margin_rad=np.radians(100))  # wider than joint 2 allows)
+    wary = ArmKinematics("left", KinematicsConfig(joint_margin_rad=np.radians(100)))  # wider than joint 2 allows
     with pytest.raises(JointLimit) as err:
         wary.check_target(np.array([0.4, 0.2, 0.1]))
     assert err.value.joint.startswith("joint_")
