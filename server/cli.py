@@ -82,6 +82,24 @@ def _load_curve(path: Path) -> np.ndarray:
     return arr
 
 
+def _probe(args: argparse.Namespace) -> int:
+    from server.sim import probes
+
+    results = []
+    for turns in args.turns:
+        if not args.json:
+            print(f"twisting {turns:g} turns ...", file=sys.stderr, flush=True)
+        results.append(probes.twisted_loop(turns).to_dict())
+    if args.json:
+        print(json.dumps(results))
+    else:
+        for r in results:
+            print(f"{r['turns']:g} wrist turns: peak twist {r['twist_stored_rad']:.1f} rad, "
+                  f"{r['crossings_coiled']} crossings coiled, {r['crossings_dangled']} still hanging at 0.45 m "
+                  f"-> twisted loops {'persist' if r['loops_persist'] else 'fall away'}")
+    return 0
+
+
 def _topology(args: argparse.Namespace) -> int:
     from server.sim import topology
 
@@ -145,6 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", help="folder to write cable.npy and scene.json into")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.set_defaults(func=_scene)
+
+    pr = sim.add_parser("probe", help="fidelity probe: twisted loops (paper failure mode C)")
+    pr.add_argument("--turns", type=float, nargs="+", default=[0.0, 3.0, 6.0])
+    pr.add_argument("--json", action="store_true")
+    pr.set_defaults(func=_probe)
 
     tp = sub.add_parser("topology", help="knot type and knot intervals of saved cables")
     tp.add_argument("files", nargs="+", help=".npy (N x 3) or .json ([[x, y, z], ...]) files")

@@ -325,16 +325,13 @@ class World:
         m, d = self.model, self.data
         k = min(i, self.cable.n - 2)
         wrist_q = float(d.qpos[h.qpos_adr[3]])
-        tangent = self.cable_tangent(i)
+        p = self.cable_points()
+        tangent = (p[k + 1] - p[k]) / (np.linalg.norm(p[k + 1] - p[k]) + 1e-12)
         gain = float(np.sign(tangent[2])) if abs(tangent[2]) > 0.7 else 0.0
         m.eq_obj1id[h.twist_eq_id] = int(self.cable.twist_joint_ids[k])
         m.eq_data[h.twist_eq_id, :5] = 0.0
         m.eq_data[h.twist_eq_id, 0] = float(d.qpos[self.cable.twist_qpos_adr[k]]) - gain * wrist_q
         m.eq_data[h.twist_eq_id, 1] = gain
-
-    def total_twist(self) -> float:
-        """Sum of the rod's edge twist angles (rad): how much twist the cable stores."""
-        return float(self.data.qpos[self.cable.twist_qpos_adr].sum())
 
     def pinched_vertex(self, arm: Arm) -> int | None:
         """Index of the vertex a pinching gripper holds, or None."""

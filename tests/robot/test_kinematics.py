@@ -49,7 +49,7 @@ def test_reachable_targets_give_valid_solutions(side):
     for x, y, z in [(0.4, 0.2, 0.1), (0.3, 0.3, 0.05), (0.45, 0.0, 0.3), (0.55, 0.1, 0.05)]:
         target = np.array([x, sign * y, z])
         q = arm.check_target(target, yaw=0.3)
-        p, r = arm.fk(q)
+        p, _ = arm.fk(q)
         np.testing.assert_allclose(p, target, atol=2e-3)
         assert ((q >= arm.lower) & (q <= arm.upper)).all()
 

@@ -71,7 +71,7 @@ def cage_slide(world: World, distance: float, pinch_vertex: int = 0, cage_offset
         return dist, idx, float(np.linalg.norm(world.gripper_load(Arm.RIGHT)))
 
     trace = [sample()]
-    k_max = int(round(distance / step))
+    k_max = round(distance / step)
     for k in range(1, k_max + 1):
         report = world.move({Arm.RIGHT: np.array([*(start_r + d * distance * k / k_max), yaw])}, speed,
                             force_limit_n=force_limit_n)
@@ -134,9 +134,7 @@ def dangle(world: World, s_a: float, s_b: float, height: float = 0.45, gap: floa
     world.grasp(Arm.LEFT, Grip.PINCH, s=s_a)
     world.grasp(Arm.RIGHT, Grip.PINCH, s=s_b)
     lift(world, 0.15)
-    c = np.array([0.45, 0.0])
-    world.move({Arm.LEFT: np.array([*c, height]) + [0, -gap / 2, 0], Arm.RIGHT: np.array([*c, height]) + [0, gap / 2, 0]},
-               0.2)
+    world.move({Arm.LEFT: np.array([0.45, -gap / 2, height]), Arm.RIGHT: np.array([0.45, gap / 2, height])}, 0.2)
     world.settle(wait)
 
 

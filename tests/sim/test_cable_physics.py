@@ -102,15 +102,17 @@ def test_save_and_restore_reproduce_the_run_exactly():
     np.testing.assert_array_equal(first, second)
 
 
-def test_restore_keeps_the_twist_stored_in_the_rod():
+def test_restore_keeps_the_rods_frame_state():
     world = World()
     world.data.qpos[world.cable.twist_qpos_adr] = 0.3
-    world.step(1)
+    world.step(5)
     saved = world.save_state()
-    twist = world.total_twist()
+    world.step(50)
+    after = world.data.qpos.copy()
     world.reset()
     world.restore_state(saved)
-    assert world.total_twist() == pytest.approx(twist)
+    world.step(50)
+    np.testing.assert_array_equal(world.data.qpos, after)
 
 
 def test_same_seed_gives_the_same_start_state():
