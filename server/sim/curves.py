@@ -248,11 +248,3 @@ def min_segment_distance(points: np.ndarray, skip: int = 1) -> float:
     c1 = p1 + d1 * s[:, None]
     c2 = p2 + d2 * t[:, None]
     return float(np.linalg.norm(c1 - c2, axis=1).min()) if len(i) else float("inf")
-
-
-def min_nonadjacent_distance(points: np.ndarray, skip: int = 3) -> float:
-    """Smallest distance between vertices more than ``skip`` apart along the curve."""
-    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
-    idx = np.arange(len(points))
-    d[np.abs(idx[:, None] - idx[None, :]) <= skip] = np.inf
-    return float(d.min())

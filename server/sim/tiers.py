@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -357,7 +357,7 @@ def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | 
         if spec.from_end == 1:
             dense = dense[::-1]
         pts = curves.trim_to_length(resample_polyline(dense, 8 * n), wcfg.cable.length_m, n)
-        if curves.min_nonadjacent_distance(pts, 2) < cfg.min_clearance_radii * r:
+        if curves.min_segment_distance(pts, 1) < cfg.min_clearance_radii * r:
             problems.append("initial layout has strands in contact")
             continue
         if sorted(topology.analyze(pts).knot_type.split("#")) != (expected or ["0_1"]):
@@ -381,7 +381,3 @@ def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | 
                           problems)
     raise StartStateError(f"tier {tier} seed {seed}: no valid start state in {cfg.max_attempts} attempts "
                           f"({'; '.join(problems)})")
-
-
-def with_overrides(cfg: TierConfig, **kw: object) -> TierConfig:
-    return replace(cfg, **kw)
