@@ -155,10 +155,12 @@ def rotate_z(points: np.ndarray, angle: float) -> np.ndarray:
 
 
 def path_of_length(a: np.ndarray, b: np.ndarray, length_m: float, z_m: float, rng: np.random.Generator,
-                   side: np.ndarray | None = None, samples: int = 400) -> np.ndarray:
+                   side: np.ndarray | None = None, max_amplitude_m: float = 0.1, samples: int = 400) -> np.ndarray:
     """A flat wavy path from a to b whose length is exactly ``length_m`` (≥ |b − a|).
 
     With ``side`` (a 2-D direction) the waves bulge only toward that side of the chord, away from obstacles.
+    The path takes as many waves as it needs to keep their amplitude under ``max_amplitude_m`` (so slack stays
+    compact), plus a random one or two.
     """
     a2, b2 = np.asarray(a[:2], float), np.asarray(b[:2], float)
     chord = b2 - a2
@@ -167,27 +169,61 @@ def path_of_length(a: np.ndarray, b: np.ndarray, length_m: float, z_m: float, rn
         raise ValueError("path shorter than the distance it must span")
     u = chord / dist if dist > 0 else np.array([1.0, 0.0])
     perp = np.array([-u[1], u[0]])
+    if side is not None and float(perp @ np.asarray(side)) < 0:
+        perp = -perp
     t = np.linspace(0.0, 1.0, samples)
-    waves = int(rng.integers(1, 4))
     base = a2[None, :] + t[:, None] * chord[None, :]
-    if side is not None:
-        perp = perp if float(perp @ np.asarray(side)) >= 0 else -perp
-        shape = np.abs(np.sin(np.pi * waves * t))
-    else:
-        shape = rng.choice([-1.0, 1.0]) * np.sin(np.pi * waves * t)
+    sign = 1.0 if side is not None else float(rng.choice([-1.0, 1.0]))
+    extra = int(rng.integers(0, 2))
 
-    def build(amp: float) -> np.ndarray:
+    def build(amp: float, waves: int) -> np.ndarray:
+        # One-sided bumps are raised cosines (no cusp where they meet, so no hairpin in the cable).
+        shape = (0.5 - 0.5 * np.cos(2 * np.pi * waves * t)) if side is not None else sign * np.sin(np.pi * waves * t)
         return base + (amp * shape)[:, None] * perp[None, :]
 
-    lo, hi = 0.0, max(length_m, 0.05)
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        if polyline_length(build(mid)) < length_m:
-            lo = mid
-        else:
-            hi = mid
-    p2 = build((lo + hi) / 2)
+    def solve(waves: int) -> float:
+        lo, hi = 0.0, max(length_m, 0.05)
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            if polyline_length(build(mid, waves)) < length_m:
+                lo = mid
+            else:
+                hi = mid
+        return (lo + hi) / 2
+
+    waves = 1
+    while waves < 40 and solve(waves) > max_amplitude_m:
+        waves += 1
+    waves += extra
+    p2 = build(solve(waves), waves)
     return np.column_stack([p2, np.full(samples, z_m)])
+
+
+def flat_spiral(center: np.ndarray, entry: np.ndarray, length_m: float, z_m: float, rng: np.random.Generator,
+                spacing_m: float = 0.014, min_radius_m: float = 0.03, samples: int = 600) -> np.ndarray:
+    """A flat inward spiral of ``length_m`` that starts at ``entry`` and winds toward ``center``.
+
+    Slack lies coiled without crossings, so a long tail fits a small patch of table; its inner end is where a
+    held-up column can rise from.
+    """
+    c = np.asarray(center[:2], dtype=float)
+    e = np.asarray(entry[:2], dtype=float)
+    r_out = float(np.linalg.norm(e - c))
+    if r_out < min_radius_m:
+        raise ValueError("spiral entry too close to its centre")
+    theta0 = float(np.arctan2(e[1] - c[1], e[0] - c[0]))
+    direction = float(rng.choice([-1.0, 1.0]))
+    k = spacing_m / (2 * np.pi)  # radius lost per radian
+    # Arclength of r(θ) = r_out - kθ is ≈ r_out θ - kθ²/2; solve for θ_end.
+    disc = r_out**2 - 2 * k * length_m  # the inner end's radius, squared
+    if disc < min_radius_m**2:
+        raise ValueError("spiral cannot hold that much cable")
+    theta_end = (r_out - np.sqrt(disc)) / k
+    th = np.linspace(0.0, theta_end, samples)
+    r = r_out - k * th
+    ang = theta0 + direction * th
+    pts = np.stack([c[0] + r * np.cos(ang), c[1] + r * np.sin(ang), np.full(samples, z_m)], axis=1)
+    return pts
 
 
 def hanging_column(base: np.ndarray, length_m: float, rng: np.random.Generator, samples: int = 200) -> np.ndarray:
@@ -195,7 +231,7 @@ def hanging_column(base: np.ndarray, length_m: float, rng: np.random.Generator, 
     z = np.linspace(0.0, 1.0, samples)
     waves = []
     for _ in range(2):
-        amp = rng.uniform(0.005, 0.02)
+        amp = rng.uniform(0.005, 0.02) * min(1.0, length_m / 0.5)  # short columns get gentle waves
         freq = rng.uniform(1.0, 4.0)
         phase = rng.uniform(0, 2 * np.pi)
         waves.append(amp * np.sin(2 * np.pi * freq * z + phase) - amp * np.sin(phase))

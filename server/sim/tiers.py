@@ -46,6 +46,7 @@ class TierConfig:
     far_min_m: float = 1.5
     tier0_drop_height_m: float = 1.5
     max_lift_m: float = 0.7  # how high a held end can go without lifting the knot
+    coil_radius_m: float = 0.1  # slack beyond the lift lies coiled flat around the drop point
     settle_speed_mps: float = 0.01
     settle_max_s: float = 6.0
     min_clearance_radii: float = 2.2  # initial layouts keep strands at least this many radii apart
@@ -168,7 +169,8 @@ def _lead(exit_pt: np.ndarray, direction: np.ndarray, length: float, r: float) -
 
 def _tail(exit_pt: np.ndarray, out_dir: np.ndarray, length: float, drop: np.ndarray, cfg: TierConfig, r: float,
           rng: np.random.Generator) -> np.ndarray:
-    """Cable from a knot exit to its endpoint: a lead, a run on the table, then a held-up column (dropped later)."""
+    """Cable from a knot exit to its endpoint: a lead, slack coiled flat on the table, then the end held up as high
+    as it goes (at most ``max_lift_m``), about to be dropped."""
     lead_len = min(0.04, 0.5 * length)
     lead = _lead(exit_pt, out_dir, lead_len, r)
     rest = length - lead_len
@@ -177,17 +179,21 @@ def _tail(exit_pt: np.ndarray, out_dir: np.ndarray, length: float, drop: np.ndar
     if rest <= dist + 0.02:
         # A short tail just lies on the table toward the drop point.
         end = start[:2] + (drop[:2] - start[:2]) / max(dist, 1e-9) * 0.95 * rest
-        run = curves.path_of_length(start, end, rest, r, rng)
-        return curves.concat(lead, run)
-    run_len = max(dist * 1.05, rest - cfg.max_lift_m)
-    run_len = min(run_len, rest)
-    side = np.array(out_dir[:2])
-    run = curves.path_of_length(start, drop, run_len, r, rng, side=side)
-    column_len = rest - run_len
+        return curves.concat(lead, curves.path_of_length(start, end, rest, r, rng))
+    column_len = min(cfg.max_lift_m, rest - dist)
+    table_len = rest - column_len
+    coil_r = min(cfg.coil_radius_m, dist - 0.02)
+    if table_len - dist < 0.05 or coil_r < 0.04:
+        run = curves.path_of_length(start, drop, table_len, r, rng)
+    else:
+        toward = (start[:2] - drop[:2]) / dist
+        entry = np.r_[drop[:2] + coil_r * toward, r]
+        approach = np.linspace(start, entry, 20)
+        coil = curves.flat_spiral(drop, entry, table_len - (dist - coil_r), r, rng)
+        run = curves.concat(approach, coil)
     if column_len < 0.02:
         return curves.concat(lead, run)
-    col = curves.hanging_column(run[-1], column_len, rng)
-    return curves.concat(lead, run, col)
+    return curves.concat(lead, run, curves.hanging_column(run[-1], column_len, rng))
 
 
 def _clip_to(ws_x: tuple[float, float], ws_y: tuple[float, float], p: np.ndarray, margin: float) -> np.ndarray:
@@ -254,7 +260,7 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
     first = cores[0]
     side_out = np.array([np.sin(heading), -np.cos(heading)])  # toward -y
     drop_a = _clip_to(t.workspace_x_m, t.workspace_y_m,
-                      np.r_[first.points[0, :2] + 0.30 * first.exit_dir + 0.05 * side_out, r], 0.14)
+                      np.r_[first.points[0, :2] + 0.25 * first.exit_dir + 0.10 * side_out, r], 0.14)
     tail_a = _tail(first.points[0], first.exit_dir + side_out, tail_start, drop_a, cfg, r, rng)
     parts.append(tail_a[::-1])
     for i, core in enumerate(cores):
@@ -270,7 +276,7 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
             parts.append(curves.concat(lead_a, mid, lead_b[::-1]))
     last = cores[-1]
     drop_b = _clip_to(t.workspace_x_m, t.workspace_y_m,
-                      np.r_[last.points[-1, :2] + 0.30 * last.exit_dir - 0.05 * side_out, r], 0.14)
+                      np.r_[last.points[-1, :2] + 0.25 * last.exit_dir - 0.10 * side_out, r], 0.14)
     parts.append(_tail(last.points[-1], last.exit_dir - side_out, tail_end, drop_b, cfg, r, rng))
     return curves.concat(*parts)
 
