@@ -11,7 +11,8 @@ from server.sim import tiers, topology
 from server.sim.cable import resample_polyline
 from server.sim.world import World
 
-RTF_SIM_SECONDS = 4.0
+RTF_SIM_SECONDS = 3.0
+RTF_PILES = (0, 1, 2)  # tier-0 seeds: the real-time factor varies with the pile (its number of contacts)
 TOPOLOGY_REPEATS = 50
 SCENE_SEEDS = (0, 1, 2)
 
@@ -24,13 +25,14 @@ def _rtf(world: World) -> float:
 
 
 def run(progress: bool = True) -> dict[str, float]:
-    """Measure and return {"sim_rtf", "topology_ms", "closure_ms", "scene_ms"}."""
-    bar = tqdm(total=3 + len(SCENE_SEEDS), desc="bench sim", disable=not progress, leave=False)
+    """Measure and return {"sim_rtf", "sim_rtf_min", "topology_ms", "closure_ms", "scene_ms"}."""
+    bar = tqdm(total=len(RTF_PILES) + 1 + len(SCENE_SEEDS), desc="bench sim", disable=not progress, leave=False)
     world = World()
-    tiers.generate(0, 0, world=world)  # the default cable dropped into a pile on the table
-    bar.update()
-    rtf = _rtf(world)
-    bar.update()
+    rtfs = []
+    for seed in RTF_PILES:
+        tiers.generate(0, seed, world=world)  # the default cable dropped into a pile on the table
+        rtfs.append(_rtf(world))
+        bar.update()
 
     knotted = tiers.generate(1, 0, knot="overhand", world=World()).points
     cable = resample_polyline(knotted, 200)
@@ -54,7 +56,8 @@ def run(progress: bool = True) -> dict[str, float]:
         bar.update()
     bar.close()
     return {
-        "sim_rtf": round(rtf, 3),
+        "sim_rtf": round(float(np.mean(rtfs)), 3),
+        "sim_rtf_min": round(float(np.min(rtfs)), 3),
         "topology_ms": round(topo_ms, 3),
         "closure_ms": round(closure_ms, 3),
         "scene_ms": round(float(np.mean(times)) * 1000, 1),
@@ -63,7 +66,8 @@ def run(progress: bool = True) -> dict[str, float]:
 
 def describe(figures: dict[str, float]) -> list[str]:
     return [
-        f"physics real-time factor (piled default cable, self-collision, one core): {figures['sim_rtf']:.2f}",
+        f"physics real-time factor (piled default cable, self-collision, one core): {figures['sim_rtf']:.2f} "
+        f"(mean of {len(RTF_PILES)} piles, lowest {figures['sim_rtf_min']:.2f})",
         f"topology: {figures['topology_ms']:.2f} ms per classification of a 200-vertex cable "
         f"({figures['closure_ms']:.3f} ms per closure)",
         f"tier-1 start state (generation and settling): {figures['scene_ms']:.0f} ms",
