@@ -25,8 +25,9 @@ class TwistProbe:
         return asdict(self)
 
 
-def _suspended_crossings(world: World, i: int, j: int, min_z: float = 0.03) -> int:
-    p = world.cable_points()[i : j + 1]
+def suspended_crossings(world: World, i: int, j: int, min_z: float = 0.03) -> int:
+    """Self-crossings of the cable hanging between vertices i and j (arms along y), from above and across."""
+    p = world.cable_points()[min(i, j) : max(i, j) + 1]
     hang = p[p[:, 2] > min_z]
     if len(hang) < 4:
         return 0
@@ -61,5 +62,5 @@ def twisted_loop(turns: float = 3.0, cfg: WorldConfig | None = None) -> TwistPro
     coiled = topology.crossing_count(p, [1.0, 0, 0])
     world.move({Arm.LEFT: np.array([0.45, -0.15, 0.45]), Arm.RIGHT: np.array([0.45, 0.15, 0.45])}, 0.1)
     world.settle(2.0)
-    crossings = _suspended_crossings(world, i, j)
+    crossings = suspended_crossings(world, i, j)
     return TwistProbe(turns, stored, coiled, crossings, crossings > 0)

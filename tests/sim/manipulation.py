@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.sim import curves, topology
+from server.sim import curves
 from server.sim.cable import resample_polyline
 from server.sim.grippers import Arm, Grip
 from server.sim.world import World
@@ -136,12 +136,3 @@ def dangle(world: World, s_a: float, s_b: float, height: float = 0.45, gap: floa
     lift(world, 0.15)
     world.move({Arm.LEFT: np.array([0.45, -gap / 2, height]), Arm.RIGHT: np.array([0.45, gap / 2, height])}, 0.2)
     world.settle(wait)
-
-
-def suspended_crossings(world: World, i: int, j: int, min_z: float = 0.03) -> int:
-    """Self-crossings of the hanging cable between vertices i and j, seen from above and from the side."""
-    p = world.cable_points()[min(i, j) : max(i, j) + 1]
-    p = p[p[:, 2] > min_z]
-    if len(p) < 4:
-        return 0
-    return max(topology.crossing_count(p, [0.0, 0.0, 1.0]), topology.crossing_count(p, [1.0, 0.0, 0.0]))

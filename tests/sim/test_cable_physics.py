@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.sim import curves, tiers, topology
+from server.sim import curves, probes, tiers, topology
 from server.sim.grippers import Arm, Grip
 from server.sim.world import World
 from tests.sim import manipulation as m
@@ -47,7 +47,7 @@ def test_dangled_loose_loops_fall_away():
     m.dangle(world, s0 - 0.06, s1 + 0.06, gap=0.4)
     hanging = world.cable_points()[i : j + 1]
     assert hanging[:, 2].min() > 0.03  # the loop is off the table
-    assert m.suspended_crossings(world, i, j) == 0
+    assert probes.suspended_crossings(world, i, j) == 0
 
 
 @pytest.mark.parametrize("seed", [0, 1])
