@@ -19,6 +19,7 @@ test: setup
 
 bench: setup
 	$(BIN)/sgtm bench sim
+	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
 
 lint: setup
 	$(BIN)/ruff check server tests

@@ -17,7 +17,7 @@ class CliError(Exception):
 
 
 def _scene(args: argparse.Namespace) -> int:
-    from server.sim import scene_files, tiers
+    from server.sim import tiers
 
     progress = None if args.json else _stderr_progress
     try:
@@ -30,12 +30,90 @@ def _scene(args: argparse.Namespace) -> int:
     summary = state.summary()
     if args.out:
         out = Path(args.out)
-        scene_files.write_scene(out, state)
+        _write_scene_folder(out, state)
         summary["out"] = str(out)
     if args.json:
         print(json.dumps(summary))
     else:
         _print_scene(summary)
+    return 0
+
+
+def _write_scene_folder(out: Path, state) -> None:
+    """Start state plus one overhead frame with its ground-truth labels."""
+    from server.sim import labels, scene_files
+    from server.sim.render import Renderer
+
+    scene_files.write_scene(out, state)
+    capture = Renderer().render_world(state.world)
+    scene_files.write_frame(out, capture, labels.scene_labels(state.points, state.topology, capture,
+                                                              state.world.cfg.cable))
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from server.vision import capture_folder
+    from server.vision.backends import make
+
+    folder = Path(args.dir)
+    try:
+        if args.labels:
+            gt, _ = capture_folder.load_labels(folder)
+            result = gt.to_dict()
+            result.pop("timing_ms", None)
+        else:
+            frame = capture_folder.load_frame(folder)
+            if args.backend == "oracle":
+                _, raw = capture_folder.load_labels(folder)
+                frame = type(frame)(frame.depth, frame.gray, frame.points, frame.camera, raw)
+            result = make(args.backend).perceive(frame).to_dict()
+    except capture_folder.CaptureFolderError as e:
+        raise CliError(str(e)) from e
+    if args.json:
+        print(json.dumps(result))
+    else:
+        eps = result["endpoints"]
+        print(f"{len(eps)} endpoint(s): " + (", ".join(f"({e['px'][0]:.0f}, {e['px'][1]:.0f}) {e['score']:.2f}"
+                                                          for e in eps) or "none"))
+        print(f"{len(result['knots'])} knot(s):")
+        for k in result["knots"]:
+            b = k["box"]
+            print(f"  {k['class']} [{b[0]:.0f}, {b[1]:.0f}, {b[2]:.0f}, {b[3]:.0f}] score {k['score']:.2f} "
+                  f"pull points {k['pull_points']}")
+        if "timing_ms" in result:
+            print("timing (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timing_ms"].items()))
+    return 0
+
+
+def _bench_perception(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from server.bench import perception
+
+    total = args.n + 4 * args.views
+    bar = None if args.json else tqdm(total=total, desc="perception bench", unit="step", file=sys.stderr)
+
+    def step(msg: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(msg)
+            bar.update(1)
+
+    try:
+        figures = perception.run(args.n, args.seed, args.backend, args.views, progress=step)
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    finally:
+        if bar is not None:
+            bar.close()
+    return _print_figures(figures, perception.describe, args.json)
+
+
+def _print_figures(figures: dict, describe, as_json: bool) -> int:
+    """A benchmark's figures: one JSON object, or its human-readable lines."""
+    if as_json:
+        print(json.dumps(figures))
+    else:
+        for line in describe(figures):
+            print(line)
     return 0
 
 
@@ -57,7 +135,8 @@ def _print_scene(summary: dict) -> None:
     for a, b, t in topo["intervals"]:
         print(f"  knot {t} on s ∈ [{a:.3f}, {b:.3f}]")
     if "out" in summary:
-        print(f"wrote {summary['out']}/cable.npy and scene.json")
+        print(f"wrote {summary['out']}: cable.npy, scene.json, depth.npy, gray.png, points.npy, camera.json, "
+              "labels.json")
 
 
 def _load_curve(path: Path) -> np.ndarray:
@@ -125,23 +204,17 @@ def _topology(args: argparse.Namespace) -> int:
 def _bench_sim(args: argparse.Namespace) -> int:
     from server.sim import bench
 
-    figures = bench.run(progress=not args.json)
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        for line in bench.describe(figures):
-            print(line)
-    return 0
+    return _print_figures(bench.run(progress=not args.json), bench.describe, args.json)
 
 
 def _demo(args: argparse.Namespace) -> int:
     """Until the service exists, ``make run`` builds a tier-1 start state and writes it to a folder."""
-    from server.sim import scene_files, tiers
+    from server.sim import tiers
 
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="sgtm-demo-"))
     print(f"building a tier-1 start state (seed {args.seed}) ...", flush=True)
     state = tiers.generate(1, args.seed, progress=_stderr_progress)
-    scene_files.write_scene(out, state)
+    _write_scene_folder(out, state)
     summary = state.summary()
     summary["out"] = str(out)
     _print_scene(summary)
@@ -160,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--tightness", choices=("loose", "dense"))
     sc.add_argument("--position", choices=("side", "mid", "center"))
     sc.add_argument("--separation", choices=("near", "far"))
-    sc.add_argument("--out", help="folder to write cable.npy and scene.json into")
+    sc.add_argument("--out", help="folder for cable.npy, scene.json and the camera frame with its labels")
     sc.add_argument("--json", action="store_true", help="print one JSON object")
     sc.set_defaults(func=_scene)
 
@@ -178,6 +251,21 @@ def build_parser() -> argparse.ArgumentParser:
     bs = bench.add_parser("sim", help="physics real-time factor, topology and start-state timings")
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=_bench_sim)
+
+    bp = bench.add_parser("perception", help="detection precision/recall, stop-condition confusion, timings")
+    bp.add_argument("--n", type=int, required=True, help="number of scenes (tiers 0, 1, 2 in turn)")
+    bp.add_argument("--seed", type=int, required=True)
+    bp.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    bp.add_argument("--views", type=int, default=2, help="simulated tracing views per kind (knot, loop, ...)")
+    bp.add_argument("--json", action="store_true")
+    bp.set_defaults(func=_bench_perception)
+
+    pc = sub.add_parser("perceive", help="endpoints and knots in a capture folder")
+    pc.add_argument("dir", help="folder with depth.npy, gray.png, points.npy, camera.json (labels.json)")
+    pc.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    pc.add_argument("--labels", action="store_true", help="print the ground truth (labels.json) instead")
+    pc.add_argument("--json", action="store_true")
+    pc.set_defaults(func=_perceive)
 
     demo = sub.add_parser("demo", help="build a tier-1 start state and write it to a folder")
     demo.add_argument("--seed", type=int, default=0)

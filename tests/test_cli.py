@@ -72,3 +72,62 @@ def test_bad_arguments_get_a_usage_error_not_a_traceback():
     res = run("sim", "scene", "--tier", "5", "--seed", "0")
     assert res.returncode == 2
     assert "invalid choice" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.fixture(scope="module")
+def scene_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("perceive") / "scene"
+    res = run("sim", "scene", "--tier", "1", "--seed", "3", "--knot", "figure8", "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    return out
+
+
+def test_scene_folder_holds_a_frame_and_labels(scene_dir):
+    for name in ("depth.npy", "gray.png", "points.npy", "camera.json", "labels.json"):
+        assert (scene_dir / name).is_file(), name
+    cam = json.loads((scene_dir / "camera.json").read_text())
+    assert cam["shape"] == [772, 1032] and len(cam["T_base_camera"]) == 4
+    depth = np.load(scene_dir / "depth.npy")
+    assert depth.dtype == np.float32 and depth.shape == (772, 1032)
+    assert np.load(scene_dir / "points.npy").shape == (772, 1032, 3)
+
+
+def test_perceive_prints_the_schema_for_each_backend_and_the_labels(scene_dir):
+    outs = {}
+    for args in (["--backend", "classical"], ["--backend", "oracle"], ["--labels"]):
+        res = run("perceive", str(scene_dir), *args, "--json")
+        assert res.returncode == 0, res.stderr
+        outs[args[-1]] = obj = json.loads(res.stdout)
+        for e in obj["endpoints"]:
+            assert len(e["px"]) == 2 and 0 <= e["score"] <= 1
+        for k in obj["knots"]:
+            assert len(k["box"]) == 4 and k["class"] in ("overhand", "figure8") and len(k["pull_points"]) == 2
+    assert "timing_ms" in outs["classical"] and "timing_ms" not in outs["--labels"]
+    assert [k["box"] for k in outs["oracle"]["knots"]] == [k["box"] for k in outs["--labels"]["knots"]]
+    human = run("perceive", str(scene_dir))
+    assert human.returncode == 0 and "endpoint(s)" in human.stdout and "knot(s)" in human.stdout
+
+
+def test_perceive_errors_are_one_line(tmp_path, scene_dir):
+    res = run("perceive", str(tmp_path / "nowhere"))
+    assert res.returncode == 2 and res.stderr.strip() == f"sgtm: error: {tmp_path / 'nowhere'}: not a folder"
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for name in ("depth.npy", "points.npy", "camera.json"):
+        (broken / name).write_bytes((scene_dir / name).read_bytes())
+    res = run("perceive", str(broken))
+    assert res.returncode == 2 and "gray.png: missing" in res.stderr and "Traceback" not in res.stderr
+    res = run("perceive", str(broken), "--labels")
+    assert res.returncode == 2 and "labels.json: missing" in res.stderr
+
+
+def test_bench_perception_json(tmp_path):
+    res = run("bench", "perception", "--n", "1", "--seed", "4", "--views", "0", "--json")
+    assert res.returncode == 0, res.stderr
+    fig = json.loads(res.stdout)
+    for key in ("endpoints", "knots", "knots_with_class", "per_tier", "stop_condition", "ms"):
+        assert key in fig
+    assert fig["endpoints"]["tp"] + fig["endpoints"]["fn"] == 2  # a tier-0 scene: both ends in view
+    assert fig["ms"]["render_median"] > 0
+    bad = run("bench", "perception", "--n", "0", "--seed", "1")
+    assert bad.returncode == 2 and "--n must be at least 1" in bad.stderr

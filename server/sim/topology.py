@@ -338,6 +338,16 @@ def crossing_count(points: np.ndarray, view: np.ndarray) -> int:
     return len(pa)
 
 
+def planar_crossings(xy: np.ndarray, height: np.ndarray) -> list[tuple[float, float, bool]]:
+    """Crossings of an open polyline drawn in a plane: (position a, position b, a is over) per crossing.
+
+    Positions are fractional vertex indices with a < b; ``height`` says which strand is nearer the viewer.
+    """
+    pa, pb, over, _ = _crossings(np.ascontiguousarray(xy, dtype=np.float64),
+                                 np.ascontiguousarray(height, dtype=np.float64), False)
+    return [(float(a), float(b), bool(o)) for a, b, o in zip(pa, pb, over, strict=True)]
+
+
 def validate_curve(points: np.ndarray) -> np.ndarray:
     """Check an input polyline and return it as float64 (N, 3); raises ValueError naming the problem."""
     p = np.asarray(points, dtype=np.float64)

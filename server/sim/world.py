@@ -145,9 +145,13 @@ class World:
     def teleport_grippers_home(self) -> None:
         """Put both grippers at home with zero velocity (only for resets; motions go through actuators)."""
         g = self.cfg.gripper
-        for arm, home in ((Arm.LEFT, g.home_left), (Arm.RIGHT, g.home_right)):
+        self.place_grippers({Arm.LEFT: np.array([*g.home_left, 0.0]), Arm.RIGHT: np.array([*g.home_right, 0.0])})
+
+    def place_grippers(self, poses: dict[Arm, np.ndarray]) -> None:
+        """Put grippers at (x, y, z, yaw) poses at rest (scene setup only; motions go through actuators)."""
+        for arm, pose in poses.items():
             h = self.grippers[arm]
-            q = np.array([*home, 0.0])
+            q = np.asarray(pose, dtype=np.float64)
             self.data.qpos[h.qpos_adr] = q
             self.data.qvel[h.dof_adr] = 0.0
             self.data.ctrl[h.act_ids] = q

@@ -1,0 +1,1 @@
+"""Benchmarks that combine layers (simulated scenes scored by perception); each prints figures, none asserts."""

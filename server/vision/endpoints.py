@@ -1,0 +1,74 @@
+"""Classical endpoint detection: free ends of the cable mask's skeleton, checked against depth.
+
+A skeleton end is a cable end only if the cable really stops there: not at the frame border, and not where it
+disappears under something nearer the camera (a gripper), which the depth just beyond the end shows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from server.vision.frame import Frame
+from server.vision.percept import Keypoint
+from server.vision.skeleton import ends, walk
+
+
+@dataclass(frozen=True)
+class EndpointConfig:
+    border_px: int = 4  # ends this close to the frame edge are where the frame cuts the cable
+    direction_px: int = 10  # skeleton length used for the direction at an end
+    lookahead_px: tuple[int, int] = (3, 14)  # range beyond the end searched for an occluder
+    occluder_height_m: float = 0.015  # something this much above the end, just past it, hides the cable
+    depth_window_px: int = 3  # depth of an end: median of valid depth within this radius
+    min_branch_px: int = 6
+    cable_width_px: float = 4.6  # at the table, for the plug-width score
+    max_height_m: float = 0.7  # ends above this are not on or above the table
+
+
+def _end_point(frame: Frame, v: int, u: int, r: int) -> np.ndarray | None:
+    h, w = frame.shape
+    win = (slice(max(0, v - r), min(h, v + r + 1)), slice(max(0, u - r), min(w, u + r + 1)))
+    ok = frame.depth[win] > 0
+    if not ok.any():
+        return None
+    p = frame.points[win][ok]
+    return np.median(p, axis=0).astype(np.float64)
+
+
+def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig = EndpointConfig()) -> list[Keypoint]:
+    """Endpoints (u, v) with 3-D points and scores, best first."""
+    h, w = mask.shape
+    width = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
+    out: list[Keypoint] = []
+    for v, u in ends(skel):
+        if v < cfg.border_px or u < cfg.border_px or v >= h - cfg.border_px or u >= w - cfg.border_px:
+            continue
+        path, _ = walk(skel, (v, u), 200)
+        if len(path) < cfg.min_branch_px:
+            continue
+        k = min(len(path) - 1, cfg.direction_px)
+        d = (path[0] - path[k]).astype(np.float64)
+        d /= np.linalg.norm(d) + 1e-12  # (dv, du) pointing out of the cable
+        p = _end_point(frame, int(v), int(u), cfg.depth_window_px)
+        if p is None or p[2] > cfg.max_height_m:
+            continue
+        occluded = False
+        for step in range(cfg.lookahead_px[0], cfg.lookahead_px[1] + 1):
+            a, b = round(v + d[0] * step), round(u + d[1] * step)
+            if not (0 <= a < h and 0 <= b < w):
+                occluded = True  # the cable runs out of the frame
+                break
+            if frame.depth[a, b] > 0 and frame.points[a, b, 2] > p[2] + cfg.occluder_height_m:
+                occluded = True
+                break
+        if occluded:
+            continue
+        # Longer clean branches and plug-wide ends score higher.
+        plug = float(np.max(width[max(0, v - 6) : v + 7, max(0, u - 6) : u + 7])) * 2 / cfg.cable_width_px
+        score = min(1.0, 0.5 + len(path) / 200) * (1.0 if plug >= 1.6 else 0.9)
+        out.append(Keypoint((float(u), float(v)), score, (float(p[0]), float(p[1]), float(p[2]))))
+    out.sort(key=lambda k: -k.score)
+    return out

@@ -1,0 +1,65 @@
+"""The classical backend on rendered frames: segmentation, endpoints, knots from crossing structure."""
+
+import numpy as np
+import pytest
+
+from server.bench.perception import to_frame
+from server.sim import labels, tiers
+from server.sim.render import PixelKind
+from server.vision.backends import make
+from server.vision.capture_folder import truth_from_labels
+from server.vision.scoring import iou, match_endpoints
+from server.vision.segmentation import segment
+
+from .conftest import frame_of, lead_into_curl
+
+
+def test_segmentation_matches_the_cable_pixels(renderer):
+    frame, cap = frame_of(renderer, lead_into_curl())
+    mask = segment(frame.gray)
+    truth = cap.kind == PixelKind.CABLE
+    assert np.count_nonzero(mask & truth) / np.count_nonzero(mask | truth) > 0.8
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_finds_both_endpoints_of_an_uncluttered_cable(renderer, seed):
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, 201)
+    a = rng.uniform(0.15, 0.3)
+    pts = np.column_stack([0.45 + 0.2 * np.sin(2 * np.pi * a * t * 3), -0.45 + 0.9 * t, np.full(201, 0.0025)])
+    frame, _ = frame_of(renderer, pts)
+    found = make("classical").perceive(frame)
+    truth = truth_from_labels(frame.truth)
+    assert match_endpoints(found.endpoints, truth.endpoints) == (2, 0, 0)
+    for e in found.endpoints:  # with 3-D points on the table
+        assert e.point is not None and -0.005 < e.point[2] < 0.02
+    assert found.knots == []
+
+
+def test_finds_the_knot_of_a_tier1_scene_with_pull_points_inside(renderer):
+    state = tiers.generate(1, 3, knot="figure8")
+    cap = renderer.render_world(state.world)
+    lab = labels.scene_labels(state.points, state.topology, cap, state.world.cfg.cable)
+    found = make("classical").perceive(to_frame(cap, lab))
+    (gt,) = lab["knots"]
+    best = max(found.knots, key=lambda k: iou(k.box, gt["box"]))
+    assert iou(best.box, gt["box"]) >= 0.5
+    assert best.cls == "figure8"
+    mask = segment(cap.gray)
+    for u, v in best.pull_points:
+        assert best.box[0] <= u <= best.box[2] and best.box[1] <= v <= best.box[3]
+        assert mask[int(v), int(u)]  # on the cable
+    assert set(found.timing_ms) >= {"segment", "skeleton", "endpoints", "knots", "total"}
+
+
+def test_an_end_under_a_gripper_is_not_an_endpoint(renderer):
+    state = tiers.generate(0, 1)
+    world = state.world
+    end = world.cable_points()[-1]
+    from server.sim.grippers import Arm
+
+    world.place_grippers({Arm.RIGHT: np.array([end[0], end[1], 0.03, 0.0])})
+    cap = renderer.render_world(world)
+    found = make("classical").perceive(to_frame(cap))
+    uv, _ = cap.camera.project(end)
+    assert all(np.linalg.norm(np.array(e.px) - uv) > 15 for e in found.endpoints)
