@@ -58,11 +58,16 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
     per_tier = {t: SceneScores.empty() for t in (0, 1, 2)}
     overall = SceneScores.empty()
     render_ms: list[float] = []
+    skipped: list[int] = []
     perceive_ms: list[float] = []
     for k in range(n):
         tier, s = k % 3, seed + k
         say(f"scene {k + 1}/{n}: tier {tier} seed {s}")
-        state = tiers.generate(tier, s)
+        try:
+            state = tiers.generate(tier, s)
+        except tiers.StartStateError:
+            skipped.append(s)  # no settled start state for this seed: reported, not scored
+            continue
         capture = renderer.render_world(state.world)
         render_ms.append(capture.timing_ms["total"])
         labels = sim_labels.scene_labels(state.points, state.topology, capture, state.world.cfg.cable)
@@ -89,7 +94,7 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
             stop_ms.append((time.perf_counter() - t0) * 1e3)
             confusion.add(kind, result.decision.value)
     return {
-        "backend": backend, "n_scenes": n, "seed": seed,
+        "backend": backend, "n_scenes": n, "seed": seed, "skipped_seeds": skipped,
         "endpoints": overall.endpoints.to_dict(),
         "knots": overall.knots.to_dict(),
         "knots_with_class": overall.knots_with_class.to_dict(),
@@ -97,7 +102,8 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
                               "knots_with_class": sc.knots_with_class.to_dict()} for t, sc in per_tier.items()},
         "stop_condition": {"views_per_kind": views_per_kind, "confusion": confusion.to_dict()},
         "ms": {"render_median": _median(render_ms), "perceive_median": _median(perceive_ms),
-               "perceive_max": round(max(perceive_ms), 3), "stop_condition_median": _median(stop_ms)},
+               "perceive_max": round(max(perceive_ms), 3) if perceive_ms else None,
+               "stop_condition_median": _median(stop_ms)},
     }
 
 

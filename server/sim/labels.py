@@ -109,6 +109,7 @@ def knot_labels(points: np.ndarray, topo: Topology, capture: Capture, cable: Cab
     for a, b, t in topo.intervals:
         lo = int(np.searchsorted(s, a * total, side="left"))
         hi = min(len(points) - 1, int(np.searchsorted(s, b * total, side="right")) - 1)
+        lo = min(lo, len(points) - 2)
         hi = max(hi, lo + 1)
         uv, depth = cam.project(points[lo : hi + 1])
         pad = cable.radius_m * cam.intrinsics.fx / float(np.min(depth)) + cfg.box_pad_px

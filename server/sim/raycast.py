@@ -210,10 +210,11 @@ def cast(o, rot, fx, fy, cx, cy, caps, boxes, light, t_buf, prim, frac, cos_view
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def affected_rects(o, rot, fx, fy, cx, cy, proj_o, caps, boxes, ground_z, w, h):  # pragma: no cover - compiled
+def affected_rects(o, rot, fx, fy, cx, cy, proj_o, caps, boxes, table, floor_z, w, h):  # pragma: no cover
     """Screen rectangle (u0, u1, v0, v1) each primitive can change: its own box joined with its shadow's box.
 
-    The shadow of anything lands between the object and the plane z = ``ground_z`` below it. Empty: u0 > u1.
+    The shadow of anything lands between the object and the table top (z = 0, ``table`` = x0, x1, y0, y1), or the
+    floor at ``floor_z`` where the projector's ray misses the table. Empty: u0 > u1.
     """
     ncap = caps.shape[0]
     rects = np.empty((ncap + boxes.shape[0], 4), dtype=np.int64)
@@ -232,11 +233,17 @@ def affected_rects(o, rot, fx, fy, cx, cy, proj_o, caps, boxes, ground_z, w, h):
             m += 1
             # Where the projector ray through this point meets the ground plane.
             hz = proj_o[2] - pz
-            if hz > 1e-6 and pz > ground_z:
-                f = (pz - ground_z) / hz
+            if hz > 1e-6 and pz > floor_z:
+                ground = 0.0
+                f = pz / hz
                 gx = px + (px - proj_o[0]) * f
                 gy = py + (py - proj_o[1]) * f
-                ub, vb, zb = _project(gx, gy, ground_z, o, rot, fx, fy, cx, cy)
+                if pz < 0.0 or not (table[0] <= gx <= table[1] and table[2] <= gy <= table[3]):
+                    ground = floor_z
+                    f = (pz - floor_z) / hz
+                    gx = px + (px - proj_o[0]) * f
+                    gy = py + (py - proj_o[1]) * f
+                ub, vb, zb = _project(gx, gy, ground, o, rot, fx, fy, cx, cy)
                 if zb > 0.0:
                     us[m], vs[m] = ub, vb
                     m += 1
@@ -275,8 +282,8 @@ def mark(rects, pad, mask, lo, hi):  # pragma: no cover - compiled
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def shadow(o, rays, t_buf, proj_o, rot, fx, fy, cx, cy, proj_t, bias, dirty, lo, hi, out):  # pragma: no cover
     """Mark the dirty pixels whose surface the projector cannot see (a nearer hit on the projector's ray)."""
-    h, w = t_buf.shape
-    for v in range(h):
+    hp, wp = proj_t.shape
+    for v in range(t_buf.shape[0]):
         for u in range(lo[v], hi[v] + 1):
             if not dirty[v, u]:
                 continue
@@ -287,4 +294,4 @@ def shadow(o, rays, t_buf, proj_o, rot, fx, fy, cx, cy, proj_t, bias, dirty, lo,
             up, vp, zp = _project(px, py, pz, proj_o, rot, fx, fy, cx, cy)
             iu = int(up + 0.5)
             iv = int(vp + 0.5)
-            out[v, u] = zp > 0.0 and 0 <= iu < w and 0 <= iv < h and proj_t[iv, iu] < zp - bias
+            out[v, u] = zp > 0.0 and 0 <= iu < wp and 0 <= iv < hp and proj_t[iv, iu] < zp - bias

@@ -42,6 +42,7 @@ class SensorConfig:
     depth_step_m: float = 0.0001  # quantisation of the delivered depth
     min_cos_incidence: float = 0.2  # no depth where the surface is steeper than ~78 deg to the ray
     shadow_bias_m: float = 0.002  # projector shadow test tolerance
+    shadow_min_range_m: float = 0.5  # nearest a shadow caster comes to the projector (sizes its shadow map)
     shadows: bool = True
     # Intensity: albedo x (ambient + diffuse from the projector), 8-bit, Gaussian noise, 3 x 3 binomial blur.
     cable_albedo: float = 0.8  # light-gray braided cable
@@ -49,13 +50,18 @@ class SensorConfig:
     table_albedo: float = 0.05  # black foam
     floor_albedo: float = 0.2
     gripper_albedo: float = 0.25
-    ambient: float = 0.25
-    diffuse: float = 0.85
-    shadow_gain: float = 0.35  # intensity left where the projector is blocked
+    ambient: float = 0.6  # room light
+    diffuse: float = 0.4  # the projector's light, which its shadows lose
     intensity_noise: float = 3.0  # sigma in gray levels
     blur: bool = True
     seed: int = 0
     background_variants: int = 3  # pre-drawn noisy empty-table frames, one picked per frame
+
+    def __post_init__(self) -> None:
+        if self.background_variants < 1:
+            raise ValueError("background_variants must be at least 1")
+        if self.shadow_min_range_m <= 0:
+            raise ValueError("shadow_min_range_m must be positive")
 
 
 @dataclass
@@ -145,7 +151,7 @@ def merge(*parts: Primitives) -> Primitives:
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _sensor(dirty, lo, hi, o, rays, t_buf, prim, frac, cos_view, cos_light, shadowed, p_albedo, p_kind, p_s0, p_s1,
             bg_albedo, bg_kind, bg_cos_view, bg_cos_light, noise, noise2, ox, oy, sigma0, range0, step, min_cos, rmin,
-            rmax, ambient, diffuse, shadow_gain, gnoise, depth, points, gray_f, kind, arclength):  # pragma: no cover
+            rmax, ambient, diffuse, gnoise, depth, points, gray_f, kind, arclength):  # pragma: no cover
     """Per pixel: ground-truth labels from the noise-free buffers, then the sensor's depth, cloud and intensity."""
     for v in range(t_buf.shape[0]):
         for u in range(lo[v], hi[v] + 1):
@@ -166,8 +172,8 @@ def _sensor(dirty, lo, hi, o, rays, t_buf, prim, frac, cos_view, cos_light, shad
                 cv = bg_cos_view[v, u]
                 cl = bg_cos_light[v, u]
             sh = shadowed[v, u]
-            lit = 0.0 if sh else max(cl, 0.0)
-            g = 255.0 * alb * (ambient + diffuse * lit) * (shadow_gain if sh else 1.0)
+            lit = 0.0 if sh else max(cl, 0.0)  # the projector's light; room light (ambient) is not shadowed
+            g = 255.0 * alb * (ambient + diffuse * lit)
             gray_f[v, u] = g + gnoise * noise2[v + oy, u + ox]
             if not (rmin <= t <= rmax and cv >= min_cos and not sh):
                 depth[v, u] = 0.0
@@ -237,10 +243,21 @@ class Renderer:
         self._noise = self._rng.standard_normal((h + m, w + m), dtype=np.float32)
         self._noise2 = self._rng.standard_normal((h + m, w + m), dtype=np.float32)
         self._background()
+        # The projector's shadow map must cover everything the camera sees, though the projector sits to one side:
+        # widen it by the offset's parallax at the nearest range a caster can have.
+        off = np.asarray(self.camera.cfg.projector_offset_m)
+        k = self.camera.intrinsics
+        # A projector offset along +x sees the scene shifted toward -u: pad that side only.
+        pad_u = int(np.ceil(abs(off[0]) * k.fx / self.sensor.shadow_min_range_m)) + 2
+        pad_v = int(np.ceil(abs(off[1]) * k.fy / self.sensor.shadow_min_range_m)) + 2
+        self._proj_center = (k.cx + (pad_u if off[0] > 0 else 0), k.cy + (pad_v if off[1] > 0 else 0))
+        self._table_rect = np.array([*self.table.x_range_m, *self.table.y_range_m], dtype=np.float64)
+        ph, pw = h + pad_v, w + pad_u
         self._scratch = {
             "prim": np.empty((h, w), np.int32), "frac": np.empty((h, w), np.float32),
             "cos_view": np.empty((h, w), np.float32), "cos_light": np.empty((h, w), np.float32),
-            "shadowed": np.empty((h, w), np.bool_), "proj_t": np.empty((h, w), np.float32),
+            "shadowed": np.empty((h, w), np.bool_), "proj_t": np.empty((ph, pw), np.float32),
+            "proj_prim": np.empty((ph, pw), np.int32), "proj_f": np.empty((ph, pw), np.float32),
             "gray_f": np.empty((h, w), np.float32), "dirty": np.empty((h, w), np.bool_),
             "lo": np.empty(h, np.int64), "hi": np.empty(h, np.int64),
         }
@@ -293,7 +310,7 @@ class Renderer:
         dirty = b["dirty"]
         dirty.fill(False)
         rects = raycast.affected_rects(cam.origin, cam.rotation, k.fx, k.fy, k.cx, k.cy, cam.projector_origin,
-                                       caps, boxes, 0.0, w, h)
+                                       caps, boxes, self._table_rect, min(0.0, self.table.floor_z_m), w, h)
         lo, hi = b["lo"], b["hi"]
         raycast.mark(rects, 3, dirty, lo, hi)
         t1 = time.perf_counter()
@@ -302,9 +319,10 @@ class Renderer:
         if s.shadows and len(caps) + len(boxes):
             proj_t = b["proj_t"]
             proj_t.fill(np.inf)
-            raycast.cast(cam.projector_origin, cam.rotation, k.fx, k.fy, k.cx, k.cy, caps, boxes,
-                         cam.projector_origin, proj_t, b["prim"], b["frac"], b["cos_view"], b["cos_light"], False)
-            raycast.shadow(cam.origin, cam.rays, t_buf, cam.projector_origin, cam.rotation, k.fx, k.fy, k.cx, k.cy,
+            pcx, pcy = self._proj_center
+            raycast.cast(cam.projector_origin, cam.rotation, k.fx, k.fy, pcx, pcy, caps, boxes,
+                         cam.projector_origin, proj_t, b["proj_prim"], b["proj_f"], b["proj_f"], b["proj_f"], False)
+            raycast.shadow(cam.origin, cam.rays, t_buf, cam.projector_origin, cam.rotation, k.fx, k.fy, pcx, pcy,
                            proj_t, s.shadow_bias_m, dirty, lo, hi, shadowed)
         t2 = time.perf_counter()
         variant = self._variants[int(self._rng.integers(len(self._variants)))]
@@ -327,7 +345,7 @@ class Renderer:
                 prims.s1.astype(np.float32), self._bg_albedo, self._bg_kind, self._bg_cos_view, self._bg_cos_light,
                 self._noise, self._noise2, offset[1], offset[0], s.depth_noise_m, s.depth_noise_range_m,
                 s.depth_step_m, s.min_cos_incidence, cam.cfg.min_range_m, cam.cfg.max_range_m, s.ambient, s.diffuse,
-                s.shadow_gain, s.intensity_noise, depth, points, b["gray_f"], kind, arclength)
+                s.intensity_noise, depth, points, b["gray_f"], kind, arclength)
 
     def _make_variants(self, n: int) -> list[_Background]:
         """A few noisy frames of the empty table; each frame starts from one and redraws only what changed."""

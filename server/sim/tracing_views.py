@@ -79,6 +79,8 @@ def _layout(kind: str, seed: int, knot: str | None, world: World, rng: np.random
         lead = rng.uniform(*cfg.lead_m)
         if a * length >= cfg.pull_gap_m + lead + 0.05:
             return knot, a * length - lead, 1, a * length
+        if (1 - b) * length < cfg.pull_gap_m + lead + 0.05:
+            raise ValueError("the knot leaves no room to grasp on either side")  # tier "center" knots always do
         return knot, b * length + lead, -1, b * length
     if kind == "loop":
         points, at = _loop_layout(world, rng, cfg)

@@ -23,19 +23,20 @@ class EndpointConfig:
     lookahead_px: tuple[int, int] = (3, 14)  # range beyond the end searched for an occluder
     occluder_height_m: float = 0.015  # something this much above the end, just past it, hides the cable
     depth_window_px: int = 3  # depth of an end: median of valid depth within this radius
+    depth_search_px: int = 25  # without depth there, the nearest valid depth this far back along the cable
     min_branch_px: int = 6
     cable_width_px: float = 4.6  # at the table, for the plug-width score
     max_height_m: float = 0.7  # ends above this are not on or above the table
 
 
-def _end_point(frame: Frame, v: int, u: int, r: int) -> np.ndarray | None:
+def _end_point(frame: Frame, mask: np.ndarray, v: int, u: int, r: int) -> np.ndarray | None:
+    """3-D point of the cable at an end pixel: median over the valid cable pixels around it (None if none)."""
     h, w = frame.shape
     win = (slice(max(0, v - r), min(h, v + r + 1)), slice(max(0, u - r), min(w, u + r + 1)))
-    ok = frame.depth[win] > 0
+    ok = (frame.depth[win] > 0) & mask[win]
     if not ok.any():
         return None
-    p = frame.points[win][ok]
-    return np.median(p, axis=0).astype(np.float64)
+    return np.median(frame.points[win][ok], axis=0).astype(np.float64)
 
 
 def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig = EndpointConfig()) -> list[Keypoint]:
@@ -52,8 +53,15 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig
         k = min(len(path) - 1, cfg.direction_px)
         d = (path[0] - path[k]).astype(np.float64)
         d /= np.linalg.norm(d) + 1e-12  # (dv, du) pointing out of the cable
-        p = _end_point(frame, int(v), int(u), cfg.depth_window_px)
-        if p is None or p[2] > cfg.max_height_m:
+        p = _end_point(frame, mask, int(v), int(u), cfg.depth_window_px)
+        if p is None:
+            # No depth at the end itself (a projector shadow, a grazing plug): take the nearest cable depth back
+            # along the skeleton.
+            for a, b in path[: cfg.depth_search_px]:
+                p = _end_point(frame, mask, int(a), int(b), 1)
+                if p is not None:
+                    break
+        if p is not None and p[2] > cfg.max_height_m:
             continue
         occluded = False
         for step in range(cfg.lookahead_px[0], cfg.lookahead_px[1] + 1):
@@ -61,14 +69,15 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig
             if not (0 <= a < h and 0 <= b < w):
                 occluded = True  # the cable runs out of the frame
                 break
-            if frame.depth[a, b] > 0 and frame.points[a, b, 2] > p[2] + cfg.occluder_height_m:
+            if p is not None and frame.depth[a, b] > 0 and frame.points[a, b, 2] > p[2] + cfg.occluder_height_m:
                 occluded = True
                 break
         if occluded:
             continue
-        # Longer clean branches and plug-wide ends score higher.
+        # Longer clean branches, plug-wide ends and ends whose depth could be checked score higher.
         plug = float(np.max(width[max(0, v - 6) : v + 7, max(0, u - 6) : u + 7])) * 2 / cfg.cable_width_px
-        score = min(1.0, 0.5 + len(path) / 200) * (1.0 if plug >= 1.6 else 0.9)
-        out.append(Keypoint((float(u), float(v)), score, (float(p[0]), float(p[1]), float(p[2]))))
+        score = min(1.0, 0.5 + len(path) / 200) * (1.0 if plug >= 1.6 else 0.9) * (1.0 if p is not None else 0.7)
+        point = (float(p[0]), float(p[1]), float(p[2])) if p is not None else None
+        out.append(Keypoint((float(u), float(v)), score, point))
     out.sort(key=lambda k: -k.score)
     return out

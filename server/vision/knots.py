@@ -31,6 +31,7 @@ class KnotConfig:
     stacked_height_m: float = 0.0065
     max_stacked_height_m: float = 0.03  # higher than this is cable in the air, not a pile on the table
     min_stacked_px: int = 12
+    plug_clear_px: int = 14  # stacked blobs this close to a skeleton end are the plug there
     link_px: float = 70.0  # crossings closer than this (about 7.5 cm on the table) belong to one knot
     min_crossings: int = 3  # an overhand knot has three
     figure8_crossings: int = 4
@@ -65,10 +66,13 @@ def _clusters(points: np.ndarray, radius: float) -> list[np.ndarray]:
     return groups
 
 
-def _stacked(frame: Frame, mask: np.ndarray, cfg: KnotConfig) -> list[Crossing]:
-    """Crossings on the table found by height: blobs of cable pixels standing a strand above the table."""
+def _stacked(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig) -> list[Crossing]:
+    """Crossings on the table found by height: blobs of cable pixels standing a strand above the table, away from
+    the cable's free ends (a plug stands as high as a crossing)."""
     z = frame.points[..., 2] - cfg.table_z_m
     high = (mask & frame.valid & (z >= cfg.stacked_height_m) & (z <= cfg.max_stacked_height_m)).astype(np.uint8)
+    for v, u in ends(skel):
+        cv2.circle(high, (int(u), int(v)), cfg.plug_clear_px, 0, -1)
     n, _, stats, cents = cv2.connectedComponentsWithStats(high, connectivity=8)
     out = []
     for k in range(1, n):
@@ -80,7 +84,7 @@ def _stacked(frame: Frame, mask: np.ndarray, cfg: KnotConfig) -> list[Crossing]:
 def crossings(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig = KnotConfig()) -> list[Crossing]:
     """Crossings of the cable in the image: skeleton junctions confirmed by a depth step between the strands,
     joined with stacked-strand blobs on the table (one crossing where both methods see it)."""
-    found = _junction_crossings(frame, mask, skel, cfg) + _stacked(frame, mask, cfg)
+    found = _junction_crossings(frame, mask, skel, cfg) + _stacked(frame, mask, skel, cfg)
     if not found:
         return []
     # A crossing can show as two junction clusters and a stacked blob a few pixels apart: one crossing each.

@@ -49,6 +49,23 @@ class StopConditionConfig:
         return (fx * fy / range_m**2) / (self.reference_fx * self.reference_fy / self.reference_range_m**2)
 
 
+def _ray_cube_distance(frame: Frame, px: tuple[float, float], center: np.ndarray, half: float) -> float | None:
+    """If the camera ray through pixel ``px`` passes through the cube, the distance of its closest point to the
+    centre; else None."""
+    cam = frame.camera
+    r, o = cam.T_base_camera[:3, :3], cam.T_base_camera[:3, 3]
+    d = r @ np.array([(px[0] - cam.cx) / cam.fx, (px[1] - cam.cy) / cam.fy, 1.0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (center - half - o) / d
+        t2 = (center + half - o) / d
+    lo = np.nanmax(np.minimum(t1, t2))
+    hi = np.nanmin(np.maximum(t1, t2))
+    if hi < max(lo, 0.0):
+        return None
+    t = float(np.clip((center - o) @ d / (d @ d), lo, hi))
+    return float(np.linalg.norm(o + t * d - center))
+
+
 def _frame_axes(front: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     f = np.array([front[0], front[1], 0.0], dtype=np.float64)
     n = np.linalg.norm(f)
@@ -69,8 +86,16 @@ def evaluate(frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: 
     min_px = max(1, round(cfg.min_component_px * scale))
     if remaining_m <= cfg.endpoint_ignore_over_m:
         half = cfg.endpoint_cube_m / 2
-        near = [float(np.linalg.norm(np.asarray(e.point) - g)) for e in endpoints
-                if e.point is not None and np.all(np.abs(np.asarray(e.point) - g) <= half)]
+        near = []
+        for e in endpoints:
+            if e.point is not None:
+                if np.all(np.abs(np.asarray(e.point) - g) <= half):
+                    near.append(float(np.linalg.norm(np.asarray(e.point) - g)))
+            else:
+                # No depth at the detection (a projector shadow): the endpoint lies somewhere on its pixel's ray.
+                d = _ray_cube_distance(frame, e.px, g, half)
+                if d is not None:
+                    near.append(d)
         if near:
             return StopResult(StopDecision.ENDPOINT, 0, (), knot_needed, dense_needed, min(near))
     f, lateral = _frame_axes(front)
