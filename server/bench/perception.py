@@ -78,6 +78,12 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
         gt = truth_from_labels(labels)
         per_tier[tier].add(pred, gt)
         overall.add(pred, gt)
+    # Steady-state frame time: the last scene again and again (the first frame of each new scene pays for cold
+    # caches after the physics).
+    steady: list[float] = []
+    if render_ms:
+        for _ in range(20):
+            steady.append(renderer.render_world(state.world).timing_ms["total"])
     confusion = Confusion()
     stop_ms: list[float] = []
     for kind in tracing_views.VIEW_KINDS:
@@ -101,7 +107,8 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
         "per_tier": {str(t): {"endpoints": sc.endpoints.to_dict(), "knots": sc.knots.to_dict(),
                               "knots_with_class": sc.knots_with_class.to_dict()} for t, sc in per_tier.items()},
         "stop_condition": {"views_per_kind": views_per_kind, "confusion": confusion.to_dict()},
-        "ms": {"render_median": _median(render_ms), "perceive_median": _median(perceive_ms),
+        "ms": {"render_median": _median(render_ms), "render_steady_median": _median(steady),
+               "perceive_median": _median(perceive_ms),
                "perceive_max": round(max(perceive_ms), 3) if perceive_ms else None,
                "stop_condition_median": _median(stop_ms)},
     }
@@ -128,7 +135,8 @@ def describe(fig: dict) -> list[str]:
     for t, row in fig["stop_condition"]["confusion"].items():
         lines.append(f"    {t:9s} {row}")
     ms = fig["ms"]
-    lines.append(f"  ms: render {ms['render_median']} (median), perceive {ms['perceive_median']} (median, max "
+    lines.append(f"  ms: render {ms['render_median']} (median over scenes; {ms['render_steady_median']} "
+                 f"re-rendering one scene), perceive {ms['perceive_median']} (median, max "
                  f"{ms['perceive_max']}), stop condition {ms['stop_condition_median']}")
     return lines
 
