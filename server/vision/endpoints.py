@@ -26,6 +26,8 @@ class EndpointConfig:
     depth_search_px: int = 25  # without depth there, the nearest valid depth this far back along the cable
     min_branch_px: int = 6
     cable_width_px: float = 4.6  # at the table, for the plug-width score
+    plug_width_ratio: float = 1.6  # an end this much wider than the cable is a plug
+    plug_search_px: int = 6
     max_height_m: float = 0.7  # ends above this are not on or above the table
 
 
@@ -75,9 +77,17 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig
         if occluded:
             continue
         # Longer clean branches, plug-wide ends and ends whose depth could be checked score higher.
-        plug = float(np.max(width[max(0, v - 6) : v + 7, max(0, u - 6) : u + 7])) * 2 / cfg.cable_width_px
-        score = min(1.0, 0.5 + len(path) / 200) * (1.0 if plug >= 1.6 else 0.9) * (1.0 if p is not None else 0.7)
+        r = cfg.plug_search_px
+        win = width[max(0, v - r) : v + r + 1, max(0, u - r) : u + r + 1]
+        plug = float(np.max(win)) * 2 / cfg.cable_width_px
+        px = (float(u), float(v))
+        if plug >= cfg.plug_width_ratio:
+            # Thinning stops short inside a plug's disc: the plug's centre is the widest point of the mask there.
+            dv, du = np.unravel_index(int(np.argmax(win)), win.shape)
+            px = (float(max(0, u - r) + du), float(max(0, v - r) + dv))
+        score = min(1.0, 0.5 + len(path) / 200) * (1.0 if plug >= cfg.plug_width_ratio else 0.9)
+        score *= 1.0 if p is not None else 0.7
         point = (float(p[0]), float(p[1]), float(p[2])) if p is not None else None
-        out.append(Keypoint((float(u), float(v)), score, point))
+        out.append(Keypoint(px, score, point))
     out.sort(key=lambda k: -k.score)
     return out
