@@ -136,3 +136,13 @@ def dangle(world: World, s_a: float, s_b: float, height: float = 0.45, gap: floa
     lift(world, 0.15)
     world.move({Arm.LEFT: np.array([0.45, -gap / 2, height]), Arm.RIGHT: np.array([0.45, gap / 2, height])}, 0.2)
     world.settle(wait)
+
+
+def gripper_over_last_end(seed: int = 1):
+    """A settled tier-0 pile with the right gripper hovering 3 cm over the cable's last end (hiding it from above)."""
+    from server.sim import tiers
+
+    state = tiers.generate(0, seed)
+    end = state.world.cable_points()[-1]
+    state.world.place_grippers({Arm.RIGHT: np.array([end[0], end[1], 0.03, 0.0])})
+    return state, end

@@ -6,6 +6,7 @@ import pytest
 from server.sim import curves, labels, tiers
 from server.sim.render import Renderer
 from server.sim.topology import analyze
+from tests.sim import manipulation as m
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +52,8 @@ def test_crossing_labels_say_which_strand_is_on_top(renderer):
 
 
 def test_endpoint_hidden_under_a_gripper_is_not_visible(renderer):
-    state = tiers.generate(0, 1)
+    state, _ = m.gripper_over_last_end()
     world = state.world
-    end = world.cable_points()[-1]
-    from server.sim.grippers import Arm
-
-    world.place_grippers({Arm.RIGHT: np.array([end[0], end[1], 0.03, 0.0])})
     cap = renderer.render_world(world)
     lab = labels.scene_labels(world.cable_points(), state.topology, cap, world.cfg.cable)
     assert lab["endpoints"][0]["visible"] is True

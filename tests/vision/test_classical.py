@@ -10,6 +10,7 @@ from server.vision.backends import make
 from server.vision.capture_folder import truth_from_labels
 from server.vision.scoring import iou, match_endpoints
 from server.vision.segmentation import segment
+from tests.sim import manipulation as m
 
 from .conftest import frame_of, lead_into_curl
 
@@ -53,13 +54,8 @@ def test_finds_the_knot_of_a_tier1_scene_with_pull_points_inside(renderer):
 
 
 def test_an_end_under_a_gripper_is_not_an_endpoint(renderer):
-    state = tiers.generate(0, 1)
-    world = state.world
-    end = world.cable_points()[-1]
-    from server.sim.grippers import Arm
-
-    world.place_grippers({Arm.RIGHT: np.array([end[0], end[1], 0.03, 0.0])})
-    cap = renderer.render_world(world)
+    state, end = m.gripper_over_last_end()
+    cap = renderer.render_world(state.world)
     found = make("classical").perceive(to_frame(cap))
     uv, _ = cap.camera.project(end)
     assert all(np.linalg.norm(np.array(e.px) - uv) > 15 for e in found.endpoints)
