@@ -61,3 +61,7 @@ class Disconnected(RobotFault):
 
 class SafetyStop(RobotFault):
     """Emergency stop, guard stop or motors off."""
+
+
+class CameraFault(RobotFault):
+    """The camera could not deliver a frame (scene not static, timeout, disconnected)."""

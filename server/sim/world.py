@@ -126,6 +126,7 @@ class World:
         self._ring_pos = {a: self.model.geom_pos[h.ring_geoms].copy() for a, h in self.grippers.items()}
         self._flex_solref = self.model.flex_solref.copy()
         self._fast = False
+        self._steps = 0
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -213,14 +214,14 @@ class World:
         ``on_step`` is called every ``mode_check_every`` steps; returning True stops early (returns True).
         """
         end = self.data.time + duration_s - 1e-12
-        k = 0
         while self.data.time < end:
-            if k % self.cfg.mode_check_every == 0:
+            # The step counter runs across calls, so short calls (one setpoint sample) still get checked.
+            if self._steps % self.cfg.mode_check_every == 0:
                 self._set_fast(self.cable_speed() > self.cfg.fast_speed_mps)
-                if on_step is not None and k and on_step():
+                if on_step is not None and on_step():
                     return True
             mujoco.mj_step(self.model, self.data)
-            k += 1
+            self._steps += 1
         return False
 
     def settle(self, duration_s: float) -> None:
@@ -256,10 +257,25 @@ class World:
         t = p[b] - p[a]
         return t / (np.linalg.norm(t) + 1e-12)
 
+    def on_plug(self, i: int) -> bool:
+        """Whether vertex ``i`` carries a plug sphere."""
+        c = self.cfg.cable.connectors
+        return i < c[0].n_vertices or i >= self.cable.n - c[1].n_vertices
+
     def set_grip(self, arm: Arm, grip: Grip) -> None:
-        """Switch a gripper's mode. CAGE and PINCH need the cable between the jaws (else GraspError)."""
+        """Switch a gripper's mode. CAGE and PINCH need the cable between the jaws (else GraspError).
+
+        Jaws closing on a rigid plug cannot cage it, and pinch it without the ring (whose capsules would start
+        inside the plug): a PINCH there holds, a CAGE holds nothing.
+        """
         if grip is not Grip.OPEN:
-            self._check_cable_in_jaws(arm)
+            i = self._check_cable_in_jaws(arm)
+            if self.on_plug(i):
+                if grip is Grip.CAGE:
+                    raise GraspError(f"{arm.value} gripper: a plug cannot be caged")
+                self._set_grip_raw(arm, Grip.PINCH)
+                self._set_ring(arm, False)
+                return
         self._set_grip_raw(arm, grip)
 
     def _check_cable_in_jaws(self, arm: Arm) -> int:
@@ -269,6 +285,12 @@ class World:
         if dist > reach:
             raise GraspError(f"{arm.value} gripper: nearest cable is {dist * 1000:.1f} mm from the jaws")
         return i
+
+    def close_empty(self, arm: Arm) -> None:
+        """Close the jaws on no cable (a missed grasp): the ring closes, nothing is held."""
+        self._set_grip_raw(arm, Grip.OPEN)
+        self._set_ring(arm, True)
+        self.grips[arm] = Grip.CAGE
 
     def _set_ring(self, arm: Arm, closed: bool) -> None:
         """Close the cage ring, or park its capsules far above the jaws.
@@ -408,12 +430,12 @@ class World:
             for arm, sp in setpoints.items():
                 self.set_target(arm, sp[i])
             if self.advance(sample_dt_s, check):
-                self._hold()
+                self.hold()
                 return MotionReport(False, True, self.time - t0, peak, stopped_arm=tripped[0])
         self.settle(settle_s)
         return MotionReport(True, False, self.time - t0, peak)
 
-    def _hold(self) -> None:
+    def hold(self) -> None:
         """Freeze every gripper where it is (a safe stop)."""
         for arm, h in self.grippers.items():
             self.set_target(arm, self.data.qpos[h.qpos_adr])

@@ -193,6 +193,12 @@ class ArmKinematics:
                 sols.append(q)
         return sols
 
+    def _passes(self, q: np.ndarray) -> bool:
+        """Inside the joint margins and above the singularity limit: what the gate requires."""
+        c = self.cfg
+        in_margin = ((q - self.lower) > c.joint_margin_rad).all() and ((self.upper - q) > c.joint_margin_rad).all()
+        return bool(in_margin and self.sigma_min(q) >= c.sigma_min_limit)
+
     def _acceptable(self, q: np.ndarray) -> bool:
         c = self.cfg
         in_margin = ((q - self.lower) > c.joint_margin_rad).all() and ((self.upper - q) > c.joint_margin_rad).all()
@@ -210,11 +216,13 @@ class ArmKinematics:
             if not lo <= position[k] <= hi:
                 raise Unreachable(self.side, target, f"{'xyz'[k]} = {position[k]:.3f} m is outside [{lo}, {hi}]")
         sols: list[np.ndarray] = []
-        for q0 in self._starts([seed] if seed is not None else None):
+        for k, q0 in enumerate(self._starts([seed] if seed is not None else None)):
             q = self._solve(position, rot, q0)
             if q is None:
                 continue
-            if self._acceptable(q):  # well inside limits and well-conditioned: no need to search further
+            if seed is not None and k == 0 and self._passes(q):
+                return q  # along a path: stay on the seed's branch while it passes the gate
+            if seed is None and self._acceptable(q):  # well inside limits and well-conditioned: done
                 return q
             sols.append(q)
         if not sols:
@@ -231,6 +239,10 @@ class ArmKinematics:
         best = int(np.argmax(sig))
         if sig[best] < c.sigma_min_limit:
             raise NearSingularity(self.side, target, "near a singular configuration", sigma_min=sig[best])
+        if seed is not None:
+            # Along a path, stay on the seed's branch: the closest solution that still passes the gate.
+            ok = [s for s, g in zip(margin_ok, sig, strict=True) if g >= c.sigma_min_limit]
+            return min(ok, key=lambda s: float(np.abs(s - seed).max()))
         return margin_ok[best]
 
 

@@ -1,0 +1,147 @@
+"""``sgtm bench trials``: the paper's protocol on the simulator, scored into its three tables with the paper's
+numbers beside ours and Wilson 95 % intervals on every rate."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from server.sgtm.metrics import TrialResult, aggregate, wilson
+from server.sgtm.paper import PAPER_TABLES
+from server.sgtm.sim_trial import run_sim_trial_sync
+from server.sgtm.trial import TrialSpec
+
+T1_CELLS = [(t, p) for t in ("loose", "dense") for p in ("side", "mid", "center")]
+T2_CELLS = [(t, s) for t in ("loose", "dense") for s in ("near", "far")]
+KNOTS = ("overhand", "figure8")
+
+
+def protocol(tiers: list[int], per_tier: int, seed: int, policy: str, perception: str,
+             time_cap_s: float | None = None) -> list[TrialSpec]:
+    """N trials per tier, spread evenly over the tier's cells (and knot types in tier 1)."""
+    out = []
+    for tier in tiers:
+        for i in range(per_tier):
+            kw: dict = {}
+            if tier == 1:
+                t, p = T1_CELLS[i % len(T1_CELLS)]
+                kw = {"tightness": t, "position": p, "knot": KNOTS[(i // len(T1_CELLS)) % 2]}
+            elif tier == 2:
+                t, s = T2_CELLS[i % len(T2_CELLS)]
+                kw = {"tightness": t, "separation": s}
+            out.append(TrialSpec(tier=tier, seed=seed + i, policy=policy, perception=perception,
+                                 time_cap_s=time_cap_s, **kw))
+    return out
+
+
+def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None,
+        log: Path | None = None) -> list[dict]:
+    """Run trials in worker processes; each finished trial is appended to ``log`` (JSON lines) at once."""
+    rows: list[dict] = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_sim_trial_sync, s) for s in specs]
+        for f in as_completed(futures):
+            row = f.result()
+            rows.append(row)
+            if log is not None:
+                with open(log, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps(row) + "\n")
+            if progress is not None:
+                progress(row)
+    return rows
+
+
+def _result(d: dict) -> TrialResult:
+    d = {k: v for k, v in d.items() if k != "sim_rtf"}
+    return TrialResult(**d)
+
+
+def tables(rows: list[dict]) -> dict:
+    """The paper's three tables from finished trials: tier 0 overall, tiers 1 and 2 by loose / dense."""
+    by: dict[str, list[TrialResult]] = {}
+    for row in rows:
+        spec, res = row["spec"], _result(row["result"])
+        key = f"tier{spec['tier']}" if spec["tier"] == 0 else f"tier{spec['tier']}_{spec.get('tightness')}"
+        by.setdefault(key, []).append(res)
+        by.setdefault(f"tier{spec['tier']}_all", []).append(res)
+    out = {k: aggregate(v) for k, v in sorted(by.items())}
+    walls = [r["result"]["wall_s"] for r in rows]
+    rtfs = [r["result"]["sim_rtf"] for r in rows]
+    out["mean_wall_s_per_trial"] = round(sum(walls) / len(walls), 1) if walls else None
+    out["mean_sim_rtf"] = round(sum(rtfs) / len(rtfs), 3) if rtfs else None
+    out["paper"] = PAPER_TABLES
+    return out
+
+
+def _fmt_rate(r: dict) -> str:
+    if not r["n"]:
+        return "–"
+    return f"{r['k']}/{r['n']} [{r['wilson95'][0]:.2f}–{r['wilson95'][1]:.2f}]"
+
+
+def _fmt_paper(kn: tuple[int, int] | None) -> str:
+    if kn is None:
+        return "–"
+    lo, hi = wilson(*kn)
+    return f"{kn[0]}/{kn[1]} [{lo:.2f}–{hi:.2f}]"
+
+
+def _v(x) -> str:
+    return "–" if x is None else f"{x:g}"
+
+
+def describe(t: dict) -> list[str]:
+    """The three tables as text, ours beside the paper's."""
+    lines = []
+    p = PAPER_TABLES
+    if "tier0" in t:
+        a, q = t["tier0"], p["tier0"]
+        lines += ["Tier 0 (no knots)                      ours                         paper",
+                  f"  untangled detection rate             {_fmt_rate(a['verified']):28} {_fmt_paper(q['verified'])}",
+                  f"  avg #actions                         {_v(a['mean_actions']):28} {q['mean_actions']}",
+                  f"  avg detection time (s)               {_v(a['mean_time_to_verify_s']):28} "
+                  f"{q['mean_time_to_verify_s']}",
+                  f"  failures                             {_fails(a):28} {_fails_p(q)}", ""]
+    for tier, rows in ((1, (("untangling success", "untangled"), ("untangled detection (of successes)",
+                                                                   "verified_of_untangled"))),
+                       (2, (("untangle 1 knot", "untangle_1"), ("untangle both knots", "untangle_2"),
+                            ("untangled detection (of successes)", "verified_of_untangled")))):
+        for tight in ("loose", "dense"):
+            key = f"tier{tier}_{tight}"
+            if key not in t:
+                continue
+            a, q = t[key], p[f"tier{tier}"][tight]
+            lines.append(f"Tier {tier} {tight:5}                            ours                         paper")
+            for label, k in rows:
+                lines.append(f"  {label:36} {_fmt_rate(a[k]):28} {_fmt_paper(q.get(k))}")
+            lines.append(f"  avg #actions                         {_v(a['mean_actions']):28} {q['mean_actions']}")
+            if tier == 1:
+                lines.append(f"  avg time to untangle (s)             {_v(a['mean_time_to_untangle_s']):28} "
+                             f"{q['mean_time_to_untangle_s']}")
+            else:
+                lines.append(f"  avg time to untangle 1 (s)           {_v(a['mean_time_to_untangle_1_s']):28} "
+                             f"{q['mean_time_to_untangle_1_s']}")
+                lines.append(f"  avg time to untangle 2 (s)           {_v(a['mean_time_to_untangle_2_s']):28} "
+                             f"{q['mean_time_to_untangle_2_s']}")
+            lines.append(f"  avg untangled-detection time (s)     {_v(a['mean_time_to_verify_s']):28} "
+                         f"{_v(q['mean_time_to_verify_s'])}")
+            lines.append(f"  failures                             {_fails(a):28} {_fails_p(q)}")
+            lines.append("")
+    for tier in (1, 2):
+        a = t.get(f"tier{tier}_all")
+        if a:
+            lines.append(f"Tier {tier} all: untangled {_fmt_rate(a['untangled'])}, "
+                         f"verified {_fmt_rate(a['verified'])}, false terminations {a['false_terminations']}")
+    lines.append(f"mean wall time per simulated trial: {t['mean_wall_s_per_trial']} s "
+                 f"(sim real-time factor {t['mean_sim_rtf']})")
+    return lines
+
+
+def _fails(a: dict) -> str:
+    return " ".join(f"{m}{n}" for m, n in a["failures"].items())
+
+
+def _fails_p(q: dict) -> str:
+    return " ".join(f"{m}{n}" for m, n in q["failures"].items())

@@ -1,0 +1,85 @@
+"""What a primitive runs with: the robot, the camera, perception, the config, the event stream and the clock."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
+from server.robot.types import Observation
+from server.sgtm.config import SGTMConfig
+from server.sgtm.events import Captured, Perceived, _Event
+from server.vision.backends.base import PerceptionBackend
+from server.vision.frame import CameraModel, Frame
+from server.vision.percept import Percept
+
+Emit = Callable[[_Event, Observation | None], Awaitable[None]]
+
+
+def frame_of(obs: Observation, truth: dict | None = None) -> Frame:
+    """A robot observation as perception's frame."""
+    k = obs.intrinsics
+    cam = CameraModel(k.fx, k.fy, k.cx, k.cy, k.width, k.height, np.asarray(obs.T_base_camera))
+    return Frame(obs.depth, obs.intensity, obs.points, cam, truth)
+
+
+class TrialTimeout(Exception):
+    """The trial clock passed its cap; primitives stop at the next safe point."""
+
+
+class TrialCancelled(Exception):
+    """An operator cancelled the trial; it stops at the next safe point."""
+
+
+@dataclass
+class TrialContext:
+    robot: BimanualRobot
+    camera: DepthCamera
+    perception: PerceptionBackend
+    cfg: SGTMConfig
+    emit: Emit
+    rng: np.random.Generator
+    deadline_s: float
+    truth: GroundTruth | None = None
+    cable_radius_m: float = 0.0025
+    needs_truth: bool = False  # the oracle backend reads the simulator's labels
+    cancel: asyncio.Event = field(default_factory=asyncio.Event)
+    compute_s: float = 0.0  # perception compute so far (part of the trial clock)
+
+    async def clock(self) -> float:
+        return (await self.robot.state()).time_s
+
+    async def check_time(self) -> None:
+        """Raise ``TrialTimeout`` past the cap (or on cancellation): the safe point between robot calls."""
+        if self.cancel.is_set():
+            raise TrialCancelled()
+        if await self.clock() >= self.deadline_s:
+            raise TrialTimeout()
+
+    async def compute(self, fn: Callable[[], object]) -> tuple[object, float]:
+        """Run perception off the event loop; its compute time passes on the robot's clock too."""
+        t0 = time.perf_counter()
+        out = await asyncio.to_thread(fn)
+        dt = time.perf_counter() - t0
+        self.compute_s += dt
+        if not self.robot.realtime:
+            await self.robot.wait(dt)
+        return out, dt
+
+    async def observe(self, purpose: str) -> tuple[Frame, Observation]:
+        """Capture a frame (the robot must be still) and record it."""
+        obs = await self.camera.capture()
+        truth = self.truth.labels(obs) if self.needs_truth and self.truth is not None else None
+        await self.emit(Captured(frame_id=obs.frame_id, purpose=purpose), obs)
+        return frame_of(obs, truth), obs
+
+    async def perceive(self, frame: Frame, frame_id: int) -> Percept:
+        percept, dt = await self.compute(lambda: self.perception.perceive(frame))
+        assert isinstance(percept, Percept)
+        await self.emit(Perceived(frame_id=frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
+                                  knots=[k.to_dict() for k in percept.knots], compute_s=round(dt, 4)), None)
+        return percept

@@ -1,0 +1,101 @@
+"""The trial's typed, numbered event stream (append-only). The service persists and streams these same models."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, Field, TypeAdapter
+
+
+class _Event(BaseModel):
+    seq: int = 0  # numbered per trial by the runner, from 0
+    t: float = 0.0  # trial clock (s): robot time including perception compute
+
+
+class TrialStarted(_Event):
+    type: Literal["trial_started"] = "trial_started"
+    config: dict[str, Any]
+    start_state: dict[str, Any] = Field(default_factory=dict)
+    cap_s: float
+
+
+class Captured(_Event):
+    type: Literal["captured"] = "captured"
+    frame_id: int
+    purpose: str  # "perceive" (between actions) or "stop_condition" (during physical tracing)
+
+
+class Perceived(_Event):
+    type: Literal["perceived"] = "perceived"
+    frame_id: int
+    endpoints: list[dict[str, Any]]
+    knots: list[dict[str, Any]]
+    compute_s: float
+    traces: list[dict[str, Any]] = Field(default_factory=list)
+
+
+class StopChecked(_Event):
+    type: Literal["stop_checked"] = "stop_checked"
+    frame_id: int
+    segment: int
+    remaining_m: float
+    result: dict[str, Any]
+    compute_s: float
+
+
+class ActionStarted(_Event):
+    type: Literal["action_started"] = "action_started"
+    index: int
+    primitive: str
+    params: dict[str, Any]
+    reason: str = ""
+
+
+class ActionFinished(_Event):
+    type: Literal["action_finished"] = "action_finished"
+    index: int
+    primitive: str
+    outcome: str
+    duration_s: float
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class Fault(_Event):
+    type: Literal["fault"] = "fault"
+    kind: str
+    detail: str
+    primitive: str | None = None
+    failure_mode: str = "F"
+
+
+class GroundTruth(_Event):
+    type: Literal["ground_truth"] = "ground_truth"
+    after_action: int  # -1 for the start state
+    knot_type: str
+    n_knots: int
+    intervals: list[list[Any]]
+    untangled: bool
+    knot_boxes_px: list[list[float]] = Field(default_factory=list)
+    fraction_in_workspace: float = 1.0
+    fell_off_table: bool = False
+
+
+class TrialFinished(_Event):
+    type: Literal["trial_finished"] = "trial_finished"
+    reason: str  # terminated | time_cap | faults | cable_lost | cancelled
+    result: dict[str, Any]
+
+
+Event = Annotated[
+    TrialStarted | Captured | Perceived | StopChecked | ActionStarted | ActionFinished | Fault | GroundTruth
+    | TrialFinished,
+    Field(discriminator="type"),
+]
+EVENTS: TypeAdapter[Event] = TypeAdapter(Event)
+
+
+def parse_event(data: dict | str | bytes) -> Event:
+    """One event from its dict or JSON; raises pydantic's ValidationError on anything else."""
+    if isinstance(data, str | bytes):
+        return EVENTS.validate_json(data)
+    return EVENTS.validate_python(data)

@@ -1,0 +1,52 @@
+"""One trial on the simulator: build the start state and backends from a ``TrialSpec`` and run it."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from pathlib import Path
+
+from server.robot.sim_session import build_sim_session
+from server.sgtm.config import SGTMConfig
+from server.sgtm.events import _Event
+from server.sgtm.recording import TrialRecorder
+from server.sgtm.trial import Sink, TrialRun, TrialSpec, run_trial
+from server.vision.backends import make
+
+
+async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: Path | None = None,
+                        on_event: Callable[[_Event], None] | None = None,
+                        cancel: asyncio.Event | None = None) -> TrialRun:
+    """Generate the (tier, seed) start state, run the trial on it, and optionally record it to ``out``."""
+    if spec.backend != "sim":
+        raise ValueError(f"run_sim_trial runs on the simulator, not {spec.backend!r}")
+    perception = make(spec.perception)
+    session = await asyncio.to_thread(build_sim_session, spec.tier, spec.seed, knot=spec.knot,
+                                      tightness=spec.tightness, position=spec.position,
+                                      separation=spec.separation)
+    recorder = TrialRecorder(out) if out is not None else None
+
+    async def sink(ev: _Event, obs) -> None:
+        if recorder is not None:
+            await recorder(ev, obs)
+        if on_event is not None:
+            on_event(ev)
+
+    try:
+        return await run_trial(session.robot, session.camera, perception, spec.policy, tier=spec.tier, cfg=cfg,
+                               sink=sink if (recorder or on_event) else None, truth=session.truth, seed=spec.seed,
+                               config=spec.to_dict(), start_state=session.start_state, cap_s=spec.time_cap_s,
+                               cancel=cancel, cable_radius_m=session.cable_radius_m)
+    finally:
+        session.close()
+        if recorder is not None:
+            recorder.close()
+
+
+def run_sim_trial_sync(spec: TrialSpec, out: str | None = None) -> dict:
+    """Process-pool entry point: one trial, its result as a dict (the spec attached)."""
+    run = asyncio.run(run_sim_trial(spec, out=Path(out) if out else None))
+    return {"spec": spec.to_dict(), "result": run.result.to_dict()}
+
+
+__all__ = ["Sink", "run_sim_trial", "run_sim_trial_sync"]

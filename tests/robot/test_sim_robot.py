@@ -1,0 +1,104 @@
+"""The simulated YuMi and PhoXi behind the async protocols: gated, time-scaled, off the event loop."""
+
+import asyncio
+import threading
+
+import numpy as np
+import pytest
+
+from server.robot.faults import CameraFault, Unreachable
+from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
+from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot
+from server.robot.types import Arm, Grip, Pose
+from server.sim.world import World
+
+
+@pytest.fixture
+def robot():
+    w = World()
+    w.settle(0.3)
+    r = SimRobot(w)
+    yield r
+    r.close()
+
+
+def test_adapters_implement_the_protocols(robot):
+    cam = SimCamera(robot)
+    assert isinstance(robot, BimanualRobot)
+    assert isinstance(cam, DepthCamera)
+    assert isinstance(SimGroundTruth(robot, cam), GroundTruth)
+
+
+def test_pose_quaternion_round_trip():
+    for yaw in (-2.0, -0.3, 0.0, 1.2, 3.0):
+        p = Pose.top_down((0.4, 0.1, 0.2), yaw)
+        assert p.yaw == pytest.approx(yaw)
+        assert np.linalg.norm(p.wxyz) == pytest.approx(1.0)
+
+
+def test_unreachable_target_faults_before_moving(robot):
+    before = robot.world.gripper_pose(Arm.LEFT).copy()
+    with pytest.raises(Unreachable):
+        asyncio.run(robot.move({Arm.LEFT: Pose.top_down((0.78, 0.1, 0.1))}))
+    np.testing.assert_array_equal(robot.world.gripper_pose(Arm.LEFT), before)
+
+
+def test_physics_runs_off_the_event_loop_and_time_advances_with_the_motion(robot):
+    threads = set()
+    advance = robot.world.advance
+
+    def spy(duration_s, on_step=None):
+        threads.add(threading.current_thread().name)
+        return advance(duration_s, on_step)
+
+    robot.world.advance = spy
+
+    async def go():
+        await robot.set_grip(Arm.LEFT, Grip.PINCH)  # closes on nothing: the cable is elsewhere
+        t0 = (await robot.state()).time_s
+        res = await robot.move({Arm.LEFT: Pose.top_down((0.4, 0.2, 0.2))}, speed=0.2)
+        return t0, res, await robot.state()
+
+    t0, res, st = asyncio.run(go())
+    assert threads and threading.main_thread().name not in threads
+    assert res.completed and st.time_s - t0 == pytest.approx(res.duration_s, rel=0.05)
+    dist = np.linalg.norm(np.array([0.4, 0.2, 0.2]) - np.array([0.30, 0.35, 0.40]))
+    assert res.duration_s >= dist / 0.2  # no faster than the speed limit
+    np.testing.assert_allclose(st.poses[Arm.LEFT].position, (0.4, 0.2, 0.2), atol=3e-3)
+    assert not st.holding[Arm.LEFT]  # an empty grasp holds nothing
+
+
+def test_the_papers_shake_is_slowed_to_the_wrist_velocity_limit(robot):
+    limit = robot.cfg.limits.wrist_speed_rps
+
+    async def go():
+        await robot.move({Arm.RIGHT: Pose.top_down((0.35, -0.2, 0.4))})
+        return await robot.rotate_wrist(Arm.RIGHT, 1.0, 3, 1.5, radius_m=0.1)
+
+    res = asyncio.run(go())
+    f = res.detail["frequency_hz"]
+    assert res.detail["clamped"] and f == pytest.approx(limit / (2 * np.pi), rel=1e-3) and f < 1.5
+    assert res.duration_s >= 3 / f
+
+
+def test_a_pinched_pull_stops_at_the_force_limit(robot):
+    w = robot.world
+    w.grasp(Arm.LEFT, Grip.PINCH, s=0.30)
+    w.grasp(Arm.RIGHT, Grip.PINCH, s=0.35)
+    # 0.07 m of cable between the jaws, pulled 0.5 m apart: the cable's load stops the motion.
+    res = asyncio.run(robot.move({Arm.LEFT: Pose.top_down((0.35, 0.25, 0.1)),
+                                  Arm.RIGHT: Pose.top_down((0.35, -0.25, 0.1))}, speed=0.1, force_limit=5.0))
+    assert res.stopped_by_force and not res.completed
+    assert max(res.peak_force_n.values()) > 5.0
+
+
+def test_camera_exposes_only_while_still_and_takes_its_capture_time(robot):
+    cam = SimCamera(robot)
+    t0 = robot.time_s
+    obs = asyncio.run(cam.capture())
+    assert robot.time_s - t0 == pytest.approx(cam.cfg.capture_s, abs=1e-6)
+    assert obs.depth.shape == (772, 1032) and obs.points.shape == (772, 1032, 3)
+    assert (obs.depth > 0).mean() > 0.9
+    robot.world.data.qvel[robot.world.grippers[Arm.LEFT].dof_adr[0]] = 0.5
+    with pytest.raises(CameraFault, match="static"):
+        asyncio.run(cam.capture())
