@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run test bench lint clean
+.PHONY: setup run test bench bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -20,6 +20,11 @@ test: setup
 bench: setup
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
+
+# The paper's protocol (12 trials per tier) for both perception backends: hours on 2 cores (see README).
+bench-trials: setup
+	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception classical --workers $${WORKERS:-2}
+	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception oracle --workers $${WORKERS:-2}
 
 lint: setup
 	$(BIN)/ruff check server tests

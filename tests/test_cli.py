@@ -131,3 +131,34 @@ def test_bench_perception_json(tmp_path):
     assert fig["ms"]["render_median"] > 0
     bad = run("bench", "perception", "--n", "0", "--seed", "1")
     assert bad.returncode == 2 and "--n must be at least 1" in bad.stderr
+
+
+@pytest.mark.slow
+def test_one_short_trial_end_to_end(tmp_path):
+    out = tmp_path / "trial"
+    res = run("trial", "--tier", "0", "--seed", "1", "--perception", "oracle", "--time-cap", "45",
+              "--out", str(out), "--json")
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)
+    for key in ("untangled", "terminated", "termination_correct", "false_termination", "actions",
+                "time_to_untangle_s", "time_to_terminate_s", "knots_untangled", "failure_modes", "sim_rtf"):
+        assert key in r
+    assert r["untangled"] and r["time_to_untangle_s"] == 0.0  # tier 0 starts untangled
+    assert r["actions"] >= 1 and r["sim_rtf"] > 0
+    lines = (out / "events.jsonl").read_text().splitlines()
+    events = [json.loads(x) for x in lines]
+    assert [e["seq"] for e in events] == list(range(len(events)))
+    kinds = {e["type"] for e in events}
+    assert {"trial_started", "captured", "perceived", "action_started", "ground_truth", "trial_finished"} <= kinds
+    assert events[-1]["type"] == "trial_finished" and events[-1]["result"]["actions"] == r["actions"]
+    frames = sorted((out / "frames").glob("*_gray.png"))
+    assert len(frames) == sum(e["type"] == "captured" for e in events)
+    assert (out / "camera.json").exists()
+
+
+def test_trial_rejects_bad_input_in_one_line():
+    res = run("trial", "--tier", "1", "--seed", "0", "--perception", "learned-v9")
+    assert res.returncode == 2
+    assert res.stderr.count("\n") == 1 and "perception backend" in res.stderr
+    res = run("bench", "trials", "--tiers", "0,5", "--per-tier", "1")
+    assert res.returncode == 2 and "tiers must be 0, 1 or 2" in res.stderr

@@ -36,6 +36,10 @@ class BimanualRobot(Protocol):
         """Hold still for ``seconds`` (the cable settles)."""
         ...
 
+    def add_idle_time(self, seconds: float) -> None:
+        """Non-realtime robots only: count ``seconds`` of standing still (perception compute) on the clock."""
+        ...
+
     def can_reach(self, arm: Arm, pose: Pose, path_from: Pose | None = None) -> bool:
         """Whether the arm can reach the pose, along a straight path from ``path_from`` if given (kinematics
         only; no motion)."""

@@ -100,6 +100,10 @@ class ReachGate:
             return q_next
         raise Unreachable(arm.value, tuple(b.tolist()), f"joint jump of {np.degrees(jump):.0f}° along the path")
 
+    def forget(self, arm: Arm) -> None:
+        """Drop the arm's last joint solution (after a joint-space move the next path starts fresh)."""
+        self._last.pop(arm, None)
+
     @staticmethod
     def _nearest_turn(kin, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """The same pose with wrist joints turned by whole revolutions toward ``ref`` where limits allow (joints

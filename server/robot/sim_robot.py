@@ -105,7 +105,7 @@ class SimRobot:
         """
         for arm, w in paths.items():
             if joint_space:
-                self.gate._last.pop(arm, None)
+                self.gate.forget(arm)
                 self.gate.check(arm, w[-1])
                 continue
             for k in range(1, len(w)):
@@ -206,6 +206,12 @@ class SimRobot:
 
     async def wait(self, seconds: float) -> None:
         await self.run(lambda: self._wait(seconds))
+
+    def add_idle_time(self, seconds: float) -> None:
+        """Book standing-still time (perception compute) on the clock without stepping the physics."""
+        if seconds < 0:
+            raise ValueError("idle time cannot be negative")
+        self._skipped_s += seconds
 
     def can_reach(self, arm: Arm, pose: Pose, path_from: Pose | None = None) -> bool:
         try:

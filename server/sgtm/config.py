@@ -59,6 +59,7 @@ class TracingConfig:
     segment_m: float = 0.1  # paper: 0.1 m segments (code 0.09)
     height_m: float = 0.45  # paper (code 0.5)
     grasp_gap_m: float = 0.1  # ours: the pulling arm pinches this far behind the sliding arm, along the cable
+    pull_inset_m: float = 0.045  # ours: but no nearer the endpoint than this (clear of the plug)
     station_x_m: tuple[float, float] = (0.25, 0.5)  # ours: the held stretch is lifted above its grasp, within
     station_abs_y_m: float = 0.35  # these limits
     station_advance_m: float = 0.4  # ours: and moved up to this far along the slide to give the puller room
@@ -77,8 +78,8 @@ class TracingConfig:
     # ours: the paper's tracing has no force stop; this is the arm's torque-limit stand-in for a jammed plug or
     # knot (a pull starting against a settled cable reads 1.5–3 N in the simulator, so no lower)
     force_limit_n: float = 15.0
-    jams_as_knot: int = 2  # ours: consecutive torque stops (with a re-grasp between) that count as a knot
-    max_segments: int = 34  # ours: 2.7 m / 0.1 m plus slack for slipped segments
+    jams_as_knot: int = 1  # ours: torque stops in a row (re-grasping between) that count as a knot
+    max_segments: int = 45  # ours: 2.7 m / 0.1 m plus re-grasps and slipped segments
     cable_length_m: float = 2.7  # paper: the cable's length, known to the robot
 
 

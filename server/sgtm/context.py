@@ -61,13 +61,15 @@ class TrialContext:
             raise TrialTimeout()
 
     async def compute(self, fn: Callable[[], object]) -> tuple[object, float]:
-        """Run perception off the event loop; its compute time passes on the robot's clock too."""
+        """Run perception off the event loop; its compute time passes on the robot's clock too (a simulated
+        robot books it without stepping physics, so a seeded trial repeats exactly whatever the machine's
+        speed)."""
         t0 = time.perf_counter()
         out = await asyncio.to_thread(fn)
         dt = time.perf_counter() - t0
         self.compute_s += dt
         if not self.robot.realtime:
-            await self.robot.wait(dt)
+            self.robot.add_idle_time(dt)
         return out, dt
 
     async def observe(self, purpose: str) -> tuple[Frame, Observation]:

@@ -159,13 +159,16 @@ async def reidemeister(ctx: TrialContext, scene: Scene, params: ReidemeisterPara
     res = await ctx.robot.move({Arm.LEFT: Pose.top_down((c.x_m, y, c.lift_m)),
                                 Arm.RIGHT: Pose.top_down((c.x_m, -y, c.lift_m))}, speed=c.speed_mps,
                                force_limit=c.force_limit_n)
+    st = await ctx.robot.state()
+    apart = float(np.linalg.norm(np.subtract(st.poses[Arm.LEFT].position, st.poses[Arm.RIGHT].position)))
     # Lay the ends down inside the camera's view (1.2 m apart reaches past it).
     await ctx.robot.move({Arm.LEFT: Pose.top_down((c.x_m, c.place_y_m, c.place_z_m)),
                           Arm.RIGHT: Pose.top_down((c.x_m, -c.place_y_m, c.place_z_m))}, speed=c.speed_mps,
                          force_limit=c.force_limit_n)
     await release_all(ctx)
     return PrimitiveOutcome(Outcome.OK, {"grasps": [left.to_dict(), right.to_dict()],
-                                         "pull_s": round(res.duration_s, 2), "stopped_by_force": res.stopped_by_force})
+                                         "pull_s": round(res.duration_s, 2), "pulled_apart_m": round(apart, 3),
+                                         "stopped_by_force": res.stopped_by_force})
 
 
 # --------------------------------------------------------------------------- shake
@@ -225,11 +228,11 @@ def _path_length_m(trace: TraceResult | None, upto_px: tuple[float, float], m_pe
 
 
 async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home: np.ndarray, yaw: float,
-                            front: np.ndarray) -> float | None:
+                            front: np.ndarray, max_behind: float) -> tuple[float, float] | None:
     """Bring the pulling arm back toward the sliding arm: lay the held stretch on the table, re-grasp it
     ``regrasp_m`` behind the sliding arm (planned on a fresh frame, on the straight stretch between the arms),
-    and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm, or None if
-    the grasp missed."""
+    and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm and the
+    slack that leaves in the held stretch, or None if the grasp missed."""
     c = ctx.cfg.tracing
     robot = ctx.robot
     st = await robot.state()
@@ -291,12 +294,14 @@ async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home:
         return None
     if not await grasp(ctx, puller, g, Grip.PINCH):
         return None
-    behind = float(np.dot(s_pos[:2] - g.point[:2], front[:2]))
+    # Never further back than the pulling arm's room (the held stretch then starts a little slack).
+    held = float(np.dot(s_pos[:2] - g.point[:2], front[:2]))
+    behind = min(held, max_behind - c.segment_m)
     await robot.move({puller: [Pose.top_down(_up(g.point, 0.1), g.yaw),
                                Pose.top_down(s_home - behind * front, yaw)],
                       slider: Pose.top_down(s_home, yaw)}, speed=2 * c.pull_speed_mps)
     await robot.wait(c.settle_s)
-    return behind
+    return behind, max(held - behind, 0.0)
 
 
 def _slide_direction(cable_dir: np.ndarray, max_angle: float) -> np.ndarray:
@@ -359,7 +364,7 @@ async def physical_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -
     if _path_length_m(trace, slide_px, mpp) < c.grasp_gap_m + 0.03:
         slide_px = _px_along(trace, params.endpoint_px, gap_px + int(0.03 / mpp))
     traced_m = _path_length_m(trace, slide_px, mpp)
-    pull_px = _px_along(trace, params.endpoint_px, int(max(traced_m - c.grasp_gap_m, 0.03) / mpp))
+    pull_px = _px_along(trace, params.endpoint_px, int(max(traced_m - c.grasp_gap_m, c.pull_inset_m) / mpp))
     gs = plan(ctx, scene, slide_px)
     gp = plan(ctx, scene, pull_px, avoid=(gs.point,))
     traced_m = max(traced_m, float(np.linalg.norm(gs.point[:2] - gp.point[:2])))
@@ -399,22 +404,25 @@ async def physical_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -
     await robot.wait(c.settle_s)
     detail: dict = {"slider": slider.value, "puller": puller.value, "segments": 0, "regrasps": 0, "jams": 0}
     jams = 0
+    slack = 0.0  # held cable the next pulls take up before any is drawn through the cage
     for k in range(1, c.max_segments + 1):
         await ctx.check_time()
         if behind + c.segment_m > max_behind + 1e-9 or jams:
-            again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front)
+            again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front, max_behind)
             if again is None:
                 await release_all(ctx)
                 return PrimitiveOutcome(Outcome.GRASP_MISSED, {**detail, "arm": puller.value,
                                                                "traced_m": round(traced_m, 3)})
             detail["regrasps"] += 1
-            behind = again
+            behind, slack = again
         await robot.set_grip(slider, Grip.CAGE)
         pull = await robot.move({puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
                                 speed=c.pull_speed_mps, force_limit=c.force_limit_n)
         detail.setdefault("pull_peak_n", []).append(round(pull.peak_force_n.get(puller, 0.0), 2))
         now = float(np.dot(s_home[:2] - np.asarray(pull.final_poses[puller].position)[:2], front[:2]))
-        traced_m += max(now - behind, 0.0)
+        moved = max(now - behind, 0.0)
+        traced_m += max(moved - slack, 0.0)
+        slack = max(slack - moved, 0.0)
         behind = now
         await robot.set_grip(slider, Grip.PINCH)
         await robot.wait(c.settle_s)

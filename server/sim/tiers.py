@@ -51,6 +51,9 @@ class TierConfig:
     settle_max_s: float = 6.0
     min_clearance_radii: float = 2.2  # initial layouts keep strands at least this many radii apart
     max_attempts: int = 12
+    # Where the held ends are dropped: inside the arms' reach (the YuMi reaches x <= 0.6 m at table height; the
+    # camera sees to 0.84 m), as the paper's experimenters dropped them where the robot could work.
+    drop_x_m: tuple[float, float] = (0.15, 0.62)
 
 
 @dataclass(frozen=True)
@@ -259,7 +262,7 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
     parts: list[np.ndarray] = []
     first = cores[0]
     side_out = np.array([np.sin(heading), -np.cos(heading)])  # toward -y
-    drop_a = _clip_to(t.workspace_x_m, t.workspace_y_m,
+    drop_a = _clip_to(cfg.drop_x_m, t.workspace_y_m,
                       np.r_[first.points[0, :2] + 0.25 * first.exit_dir + 0.10 * side_out, r], 0.14)
     tail_a = _tail(first.points[0], first.exit_dir + side_out, tail_start, drop_a, cfg, r, rng)
     parts.append(tail_a[::-1])
@@ -275,7 +278,7 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
             mid = curves.path_of_length(lead_a[-1], lead_b[-1], span, r, rng, side=core.exit_dir)
             parts.append(curves.concat(lead_a, mid, lead_b[::-1]))
     last = cores[-1]
-    drop_b = _clip_to(t.workspace_x_m, t.workspace_y_m,
+    drop_b = _clip_to(cfg.drop_x_m, t.workspace_y_m,
                       np.r_[last.points[-1, :2] + 0.25 * last.exit_dir - 0.10 * side_out, r], 0.14)
     parts.append(_tail(last.points[-1], last.exit_dir - side_out, tail_end, drop_b, cfg, r, rng))
     return curves.concat(*parts)
@@ -359,6 +362,9 @@ def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | 
             dense = _layout(spec, wcfg, cfg, rng)
         except StartStateError as e:
             problems.append(str(e))
+            continue
+        except ValueError as e:  # a curve builder could not fit the slack (e.g. the coil at a drop point)
+            problems.append(f"layout does not fit: {e}")
             continue
         if spec.from_end == 1:
             dense = dense[::-1]
