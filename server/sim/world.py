@@ -75,6 +75,9 @@ class WorldState:
     physics: np.ndarray
     grips: dict[Arm, Grip]
     pinch_targets: dict[Arm, tuple[int, np.ndarray, int, np.ndarray]]
+    steps: int = 0  # the step counter that paces the fast-mode and force checks
+    fast: bool = False
+    rings: dict[Arm, bool] = field(default_factory=dict)  # closed cage rings (a pinched plug has none)
 
 
 class GraspError(RuntimeError):
@@ -127,6 +130,7 @@ class World:
         self._flex_solref = self.model.flex_solref.copy()
         self._fast = False
         self._steps = 0
+        self._rings: dict[Arm, bool] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -180,7 +184,8 @@ class World:
                 int(self.model.eq_obj1id[h.twist_eq_id]), self.model.eq_data[h.twist_eq_id].copy())
             for a, h in self.grippers.items()
         }
-        return WorldState(physics=buf, grips=dict(self.grips), pinch_targets=targets)
+        return WorldState(physics=buf, grips=dict(self.grips), pinch_targets=targets, steps=self._steps,
+                          fast=self._fast, rings=dict(self._rings))
 
     def restore_state(self, state: WorldState) -> None:
         for arm, (body, eq_data, joint, twist_data) in state.pinch_targets.items():
@@ -190,9 +195,11 @@ class World:
             self.model.eq_obj1id[h.twist_eq_id] = joint
             self.model.eq_data[h.twist_eq_id] = twist_data
         for arm, grip in state.grips.items():
-            self._set_ring(arm, grip is not Grip.OPEN)
+            self._set_ring(arm, state.rings.get(arm, grip is not Grip.OPEN))
             self.grips[arm] = grip
         mujoco.mj_setState(self.model, self.data, state.physics, self.STATE_SPEC)
+        self._set_fast(state.fast)
+        self._steps = state.steps
         mujoco.mj_forward(self.model, self.data)
 
     # --------------------------------------------------------------- stepping
@@ -300,6 +307,7 @@ class World:
         """
         ids = self.grippers[arm].ring_geoms
         self.model.geom_pos[ids] = self._ring_pos[arm] + (0.0 if closed else self.RING_PARK_OFFSET)
+        self._rings[arm] = closed
 
     def _set_grip_raw(self, arm: Arm, grip: Grip) -> None:
         h = self.grippers[arm]

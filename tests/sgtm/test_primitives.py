@@ -87,7 +87,8 @@ def test_tracing_into_a_knot_stops_with_knot_within_a_segment_of_it(monkeypatch)
 
 @pytest.mark.slow
 def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_trials():
-    """Measured: 3 of 4 seeds untie (a loose overhand near an end, oracle pull points)."""
+    """A loose overhand near an end, oracle pull points. Measured: 4 of these 4 seeds untie (7 of 8 over seeds
+    0-7; seed 7 stopped at the 3 N force limit with the knot still in)."""
     untied = 0
     for seed in range(4):
         state = tiers.generate(1, seed, knot="overhand", tightness="loose", position="side")

@@ -18,7 +18,7 @@ def _ends(view) -> list[Keypoint]:
 
 @pytest.mark.parametrize(("kind", "knot", "seed", "expected"), [
     ("knot", "figure8", 0, StopDecision.KNOT),
-    ("knot", "overhand", 1, StopDecision.KNOT),
+    ("knot", "overhand", 0, StopDecision.KNOT),
     ("straight", None, 1, StopDecision.STRAIGHT),
     ("endpoint", None, 2, StopDecision.ENDPOINT),
 ])

@@ -1,0 +1,34 @@
+"""The trial runner on the simulator: numbered events, cancellation at a safe point, the time cap."""
+
+import asyncio
+
+from server.sgtm.sim_trial import run_sim_trial
+from server.sgtm.trial import TrialSpec
+
+
+def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
+    cancel = asyncio.Event()
+
+    def on_event(ev):
+        if ev.type == "action_started":
+            cancel.set()
+
+    async def go():
+        return await run_sim_trial(TrialSpec(tier=0, seed=2, perception="oracle"), on_event=on_event,
+                                   cancel=cancel)
+
+    run = asyncio.run(go())
+    assert run.result.reason == "cancelled"
+    assert [e.seq for e in run.events] == list(range(len(run.events)))
+    assert run.events[0].type == "trial_started" and run.events[-1].type == "trial_finished"
+    assert sum(e.type == "action_started" for e in run.events) == 1
+    assert not run.result.terminated
+
+
+def test_the_time_cap_ends_a_trial_on_the_trial_clock():
+    run = asyncio.run(run_sim_trial(TrialSpec(tier=1, seed=4, perception="oracle", time_cap_s=20.0)))
+    assert run.result.reason == "time_cap"
+    # The cap is checked between robot calls, so the clock overshoots by at most one call.
+    assert 20.0 <= run.result.duration_s < 60.0
+    ts = [e.t for e in run.events]
+    assert ts == sorted(ts)
