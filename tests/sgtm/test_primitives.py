@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.sgtm import primitives as P
+from server.sgtm import primitives as prim
 from server.sim import tiers, topology
 from server.sim.world import World
 from tests.sgtm.scenes import Bench, straightened
@@ -23,9 +23,9 @@ def test_reidemeister_pulls_the_endpoints_1_2_m_apart_and_keeps_the_knot():
     try:
         scene, percept, traces = b.scene()
         assert len(percept.endpoints) == 2
-        out = b.run(P.reidemeister, scene, P.ReidemeisterParams(
+        out = b.run(prim.reidemeister, scene, prim.ReidemeisterParams(
             (percept.endpoints[0].px, percept.endpoints[1].px), (traces[0], traces[1])))
-        assert out.status is P.Outcome.OK, out.detail
+        assert out.status is prim.Outcome.OK, out.detail
         # The jaws hold the cable 3 cm in from each plug: the ends themselves are a little further apart.
         assert out.detail["pulled_apart_m"] == pytest.approx(1.18, abs=0.03)
         after = topology.analyze(b.world.cable_points())
@@ -41,20 +41,21 @@ def test_tracing_a_straightened_cable_reaches_the_far_endpoint_and_verifies_it(m
     world.settle(1.0)
     b = Bench(world)
     at_release = []
-    release = P.release_all
+    release = prim.release_all
 
     async def spy(ctx, lift_m=0.05):
-        for arm in P.Arm:
-            if world.grips[arm] is P.Grip.PINCH:
+        for arm in prim.Arm:
+            if world.grips[arm] is prim.Grip.PINCH:
                 at_release.append(world.pinched_vertex(arm))
         await release(ctx, lift_m)
 
-    monkeypatch.setattr(P, "release_all", spy)
+    monkeypatch.setattr(prim, "release_all", spy)
     try:
         scene, percept, traces = b.scene()
         i = _near_end(percept, world, 0)  # the end at the start of the first leg, in reach
-        out = b.run(P.physical_trace, scene, P.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True))
-        assert out.status is P.Outcome.ENDPOINT_REACHED, out.detail
+        params = prim.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True)
+        out = b.run(prim.physical_trace, scene, params)
+        assert out.status is prim.Outcome.ENDPOINT_REACHED, out.detail
         # Verified for real: the sliding jaws stopped within 0.3 m of the far end of the cable.
         n = world.cable.n
         assert max(at_release) >= n - 1 - round(0.3 / world.cfg.cable.spacing_m)
@@ -73,9 +74,10 @@ def test_tracing_into_a_knot_stops_with_knot_within_a_segment_of_it(monkeypatch)
         a, bnd, _ = state.topology.intervals[0]
         end = 0 if a * world.cfg.cable.length_m < (1 - bnd) * world.cfg.cable.length_m else 1
         i = _near_end(percept, world, end)
-        out = b.run(P.physical_trace, scene, P.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True))
-        assert out.status is P.Outcome.KNOT_FOUND, out.detail
-        slider = P.Arm(out.detail["slider"])
+        params = prim.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True)
+        out = b.run(prim.physical_trace, scene, params)
+        assert out.status is prim.Outcome.KNOT_FOUND, out.detail
+        slider = prim.Arm(out.detail["slider"])
         v = world.nearest_vertex(world.gripper_pose(slider)[:3])[0]
         s = v / (world.cable.n - 1)
         topo = topology.analyze(world.cable_points())
@@ -96,7 +98,7 @@ def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_t
         try:
             scene, percept, _ = b.scene()
             assert percept.knots
-            b.run(P.dual_cage_separate, scene, P.DualCageParams(percept.knots[0]))
+            b.run(prim.dual_cage_separate, scene, prim.DualCageParams(percept.knots[0]))
             untied += topology.analyze(state.world.cable_points()).untangled
         finally:
             b.close()
