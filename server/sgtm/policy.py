@@ -10,6 +10,7 @@ knot, isolates it and returns to knot detection. Shaking is the recovery move af
 from __future__ import annotations
 
 import enum
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -56,17 +57,22 @@ class PolicyInput:
     cable_px: np.ndarray  # K x 2 (u, v)
 
 
-class Policy:
+class Policy(ABC):
+    """A policy variant: picks the next primitive from the latest percept and learns from each outcome."""
+
     name = "base"
 
     def needs_observation(self) -> bool:
+        """Whether the next decision needs a fresh capture (not while the arms hold the cable)."""
         return True
 
-    def decide(self, inp: PolicyInput | None) -> Decision:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def decide(self, inp: PolicyInput | None) -> Decision:
+        """The next action, from the latest percept (None when no capture was needed)."""
 
-    def observe(self, primitive: str, outcome: PrimitiveOutcome) -> None:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def observe(self, primitive: str, outcome: PrimitiveOutcome) -> None:
+        """Update the state machine with a primitive's outcome."""
 
 
 def box_entry_index(path: np.ndarray, box: tuple[float, float, float, float], margin: float = 0.0) -> int | None:

@@ -28,7 +28,7 @@ def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
 def test_the_time_cap_ends_a_trial_on_the_trial_clock():
     run = asyncio.run(run_sim_trial(TrialSpec(tier=1, seed=4, perception="oracle", time_cap_s=20.0)))
     assert run.result.reason == "time_cap"
-    # The cap is checked between robot calls, so the clock overshoots by at most one call.
+    # The cap is checked before every action and tracing segment: the clock overshoots by one primitive at most.
     assert 20.0 <= run.result.duration_s < 60.0
     ts = [e.t for e in run.events]
     assert ts == sorted(ts)
