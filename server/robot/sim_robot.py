@@ -21,7 +21,7 @@ import numpy as np
 from server.robot.faults import CameraFault, RobotFault
 from server.robot.sim_reach import ReachGate
 from server.robot.trajectory import MotionLimits, plan
-from server.robot.types import Arm, CameraIntrinsics, Grip, MotionResult, Observation, Pose, RobotState
+from server.robot.types import Arm, Grip, MotionResult, Observation, Pose, RobotState
 from server.sim import topology
 from server.sim.labels import scene_labels
 from server.sim.render import Capture, Renderer
@@ -266,9 +266,8 @@ class SimCamera:
         self.captures[fid] = (cap, self.robot.world.cable_points().copy())
         for old in [k for k in self.captures if k < fid - 3]:
             del self.captures[old]
-        k = cap.camera.intrinsics
-        return Observation(cap.depth, cap.gray, cap.points, CameraIntrinsics(k.fx, k.fy, k.cx, k.cy, k.width,
-                           k.height), cap.camera.T_base_camera, self.robot.time_s, fid)
+        return Observation(cap.depth, cap.gray, cap.points, cap.camera.intrinsics, cap.camera.T_base_camera,
+                           self.robot.time_s, fid)
 
     async def capture(self) -> Observation:
         return await self.robot.run(self._capture)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.sim.camera import Intrinsics as CameraIntrinsics  # pinhole intrinsics of a delivered frame
 from server.sim.grippers import Arm, Grip
 
 __all__ = ["Arm", "CameraIntrinsics", "Grip", "MotionResult", "Observation", "Pose", "RobotState"]
@@ -49,16 +50,6 @@ class Pose:
 
     def to_dict(self) -> dict:
         return {"position": [round(v, 5) for v in self.position], "yaw": round(self.yaw, 4)}
-
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
 
 
 @dataclass(frozen=True)
