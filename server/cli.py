@@ -11,9 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-
-class CliError(Exception):
-    """A problem with the user's input, reported as one line without a traceback."""
+from server.cli_error import CliError
+from server.service_cli import add_service_commands
 
 
 def _scene(args: argparse.Namespace) -> int:
@@ -395,6 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--out")
     demo.set_defaults(func=_demo)
+
+    add_service_commands(sub, bench)
     return p
 
 

@@ -8,32 +8,11 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from server.sgtm.metrics import TrialResult, aggregate, wilson
+from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
+from server.sgtm.protocol import protocol, tables
 from server.sgtm.sim_trial import run_sim_trial_sync
 from server.sgtm.trial import TrialSpec
-
-T1_CELLS = [(t, p) for t in ("loose", "dense") for p in ("side", "mid", "center")]
-T2_CELLS = [(t, s) for t in ("loose", "dense") for s in ("near", "far")]
-KNOTS = ("overhand", "figure8")
-
-
-def protocol(tiers: list[int], per_tier: int, seed: int, policy: str, perception: str,
-             time_cap_s: float | None = None) -> list[TrialSpec]:
-    """N trials per tier, spread evenly over the tier's cells (and knot types in tier 1)."""
-    out = []
-    for tier in tiers:
-        for i in range(per_tier):
-            kw: dict = {}
-            if tier == 1:
-                t, p = T1_CELLS[i % len(T1_CELLS)]
-                kw = {"tightness": t, "position": p, "knot": KNOTS[(i // len(T1_CELLS)) % 2]}
-            elif tier == 2:
-                t, s = T2_CELLS[i % len(T2_CELLS)]
-                kw = {"tightness": t, "separation": s}
-            out.append(TrialSpec(tier=tier, seed=seed + i, policy=policy, perception=perception,
-                                 time_cap_s=time_cap_s, **kw))
-    return out
 
 
 def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None,
@@ -51,28 +30,6 @@ def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] |
             if progress is not None:
                 progress(row)
     return rows
-
-
-def _result(d: dict) -> TrialResult:
-    d = {k: v for k, v in d.items() if k != "sim_rtf"}
-    return TrialResult(**d)
-
-
-def tables(rows: list[dict]) -> dict:
-    """The paper's three tables from finished trials: tier 0 overall, tiers 1 and 2 by loose / dense."""
-    by: dict[str, list[TrialResult]] = {}
-    for row in rows:
-        spec, res = row["spec"], _result(row["result"])
-        key = f"tier{spec['tier']}" if spec["tier"] == 0 else f"tier{spec['tier']}_{spec.get('tightness')}"
-        by.setdefault(key, []).append(res)
-        by.setdefault(f"tier{spec['tier']}_all", []).append(res)
-    out = {k: aggregate(v) for k, v in sorted(by.items())}
-    walls = [r["result"]["wall_s"] for r in rows]
-    rtfs = [r["result"]["sim_rtf"] for r in rows]
-    out["mean_wall_s_per_trial"] = round(sum(walls) / len(walls), 1) if walls else None
-    out["mean_sim_rtf"] = round(sum(rtfs) / len(rtfs), 3) if rtfs else None
-    out["paper"] = PAPER_TABLES
-    return out
 
 
 def _fmt_rate(r: dict) -> str:
@@ -145,3 +102,6 @@ def _fails(a: dict) -> str:
 
 def _fails_p(q: dict) -> str:
     return " ".join(f"{m}{n}" for m, n in q["failures"].items())
+
+
+__all__ = ["describe", "protocol", "run", "tables"]

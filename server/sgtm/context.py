@@ -35,6 +35,28 @@ class TrialCancelled(Exception):
     """An operator cancelled the trial; it stops at the next safe point."""
 
 
+class CancelPoints:
+    """The robot as primitives see it: each motion command is a safe point where a cancel takes effect, so a
+    cancelled trial stops between two motions instead of at the end of a long primitive."""
+
+    GUARDED = frozenset({"home", "move", "set_grip", "rotate_wrist", "wait"})
+
+    def __init__(self, robot: BimanualRobot, cancel: asyncio.Event) -> None:
+        self._robot, self._cancel = robot, cancel
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._robot, name)
+        if name not in self.GUARDED:
+            return attr
+
+        async def guarded(*args, **kwargs):
+            if self._cancel.is_set():
+                raise TrialCancelled()
+            return await attr(*args, **kwargs)
+
+        return guarded
+
+
 @dataclass
 class TrialContext:
     robot: BimanualRobot

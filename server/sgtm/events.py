@@ -84,6 +84,7 @@ class TrialFinished(_Event):
     type: Literal["trial_finished"] = "trial_finished"
     reason: str  # terminated | time_cap | faults | cable_lost | cancelled
     result: dict[str, Any]
+    safe_stop: bool = False  # the robot performed its safe stop (hold still) after the last command
 
 
 Event = Annotated[

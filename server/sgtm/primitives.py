@@ -31,6 +31,7 @@ class Outcome(enum.StrEnum):
     TRACE_LOST = "trace_lost"  # tracing ran past the cable's length without seeing the end
     FAULT = "fault"  # a robot fault (set by the runner)
     TIMEOUT = "timeout"  # the trial clock ran out during the primitive (set by the runner)
+    CANCELLED = "cancelled"  # an operator cancelled the trial during the primitive (set by the runner)
 
 
 FAILED = {Outcome.NO_GRASP, Outcome.GRASP_MISSED, Outcome.FAULT}

@@ -18,7 +18,7 @@ from server.robot.faults import RobotFault
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
 from server.robot.types import Observation
 from server.sgtm.config import SGTMConfig
-from server.sgtm.context import TrialCancelled, TrialContext, TrialTimeout
+from server.sgtm.context import CancelPoints, TrialCancelled, TrialContext, TrialTimeout
 from server.sgtm.events import (
     ActionFinished,
     ActionStarted,
@@ -107,9 +107,10 @@ async def run_trial(robot: BimanualRobot, camera: DepthCamera, perception: Perce
                                         fraction_in_workspace=s["fraction_in_workspace"],
                                         fell_off_table=s["fell_off_table"]))
 
-    ctx = TrialContext(robot, camera, perception, cfg, emit, rng, deadline_s=t0 + cap, truth=truth,
-                       cable_radius_m=cable_radius_m, needs_truth=perception.name == "oracle",
-                       cancel=cancel or asyncio.Event())
+    cancel = cancel or asyncio.Event()
+    ctx = TrialContext(CancelPoints(robot, cancel), camera, perception, cfg, emit, rng, deadline_s=t0 + cap,
+                       truth=truth, cable_radius_m=cable_radius_m, needs_truth=perception.name == "oracle",
+                       cancel=cancel)
     wall0 = time.perf_counter()
     await emit(TrialStarted(config={**(config or {}), "policy": pol.name, "perception": perception.name,
                                     "tier": tier}, start_state=start_state or {}, cap_s=cap))
@@ -164,6 +165,11 @@ async def run_trial(robot: BimanualRobot, camera: DepthCamera, perception: Perce
             except TrialTimeout:
                 outcome = PrimitiveOutcome(Outcome.TIMEOUT)
                 timed_out = True
+            except TrialCancelled:
+                await emit(ActionFinished(index=index, primitive=decision.primitive,
+                                          outcome=Outcome.CANCELLED.value,
+                                          duration_s=round((await robot.state()).time_s - t_action, 3)))
+                raise
             await emit(ActionFinished(index=index, primitive=decision.primitive, outcome=outcome.status.value,
                                       duration_s=round((await robot.state()).time_s - t_action, 3),
                                       detail=outcome.detail))
@@ -182,7 +188,7 @@ async def run_trial(robot: BimanualRobot, camera: DepthCamera, perception: Perce
     finally:
         await robot.stop()
     wall = time.perf_counter() - wall0
-    finish = TrialFinished(reason=reason, result={})
+    finish = TrialFinished(reason=reason, result={}, safe_stop=True)
     await _append_final(events, finish, robot, t0)
     result = compute(events, tier, reason, wall)
     result.failure_modes = classify(events, result) if truth is not None else []

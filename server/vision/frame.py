@@ -37,6 +37,16 @@ class CameraModel:
             uv = np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
         return uv, z
 
+    def backproject(self, depth: np.ndarray) -> np.ndarray:
+        """An organized cloud (H x W x 3, base frame, float32) from a depth image; invalid pixels are zeros."""
+        h, w = depth.shape
+        v, u = np.mgrid[0:h, 0:w]
+        z = depth.astype(np.float64)
+        cam = np.stack([(u - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z], axis=-1)
+        pts = cam @ self.T_base_camera[:3, :3].T + self.T_base_camera[:3, 3]
+        pts[z <= 0] = 0.0
+        return pts.astype(np.float32)
+
     def depth_of(self, point: np.ndarray) -> float:
         """Distance of a base-frame point from the camera along the optical axis."""
         return float(self.project(np.asarray(point))[1])

@@ -1,0 +1,1 @@
+"""The HTTP API under /api: accounts, trials with their events, frames and failure modes, metrics, batches."""

@@ -1,0 +1,105 @@
+"""Request dependencies: the database session, the authenticated principal (session cookie or bearer token,
+CSRF-checked for cookie writes), and role requirements."""
+
+from __future__ import annotations
+
+import hmac
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from datetime import timedelta
+from typing import Annotated, Literal
+
+from fastapi import Depends, HTTPException, Path, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import select, update
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.api.state import Services
+from server.db.base import utcnow
+from server.db.credentials import hash_token
+from server.db.models import ApiToken, Role, User, UserSession
+
+SESSION_COOKIE = "sgtm_session"
+CSRF_COOKIE = "sgtm_csrf"
+CSRF_HEADER = "X-CSRF-Token"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+TOKEN_TOUCH = timedelta(seconds=60)  # last_used_at is refreshed at most this often (no write per request)
+MAX_ID = 2**31 - 1
+
+bearer = HTTPBearer(auto_error=False, description="API token from POST /api/tokens")
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
+
+
+def services(request: Request) -> Services:
+    return request.app.state.services
+
+
+async def db(request: Request) -> AsyncIterator[AsyncSession]:
+    async with services(request).sm() as s:
+        yield s
+
+
+Db = Annotated[AsyncSession, Depends(db)]
+
+
+@dataclass(frozen=True)
+class Principal:
+    user: User
+    role: Role
+    via: Literal["session", "token"]
+    token_id: int | None = None
+
+    @property
+    def id(self) -> int:
+        return self.user.id
+
+
+def _unauthorized(msg: str = "not authenticated: log in or send Authorization: Bearer <token>") -> HTTPException:
+    return HTTPException(401, msg, headers={"WWW-Authenticate": "Bearer"})
+
+
+async def principal(request: Request, s: Db,
+                    cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> Principal:
+    now = utcnow()
+    if cred is not None:
+        tok = await s.scalar(select(ApiToken).where(ApiToken.token_hash == hash_token(cred.credentials)))
+        if tok is None or tok.revoked_at is not None or (tok.expires_at and tok.expires_at <= now):
+            raise _unauthorized("invalid, expired or revoked API token")
+        if not tok.user.active:
+            raise _unauthorized("this account is disabled")
+        if tok.last_used_at is None or now - tok.last_used_at > TOKEN_TOUCH:
+            await s.execute(update(ApiToken).where(ApiToken.id == tok.id).values(last_used_at=now))
+            await s.commit()
+        role = tok.role if tok.role is not None and tok.user.role.allows(tok.role) else tok.user.role
+        return Principal(tok.user, role, "token", tok.id)
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if not cookie:
+        raise _unauthorized()
+    sess = await s.scalar(select(UserSession).where(UserSession.token_hash == hash_token(cookie)))
+    if sess is None or sess.revoked_at is not None or sess.expires_at <= now:
+        raise _unauthorized("session expired: log in again")
+    if not sess.user.active:
+        raise _unauthorized("this account is disabled")
+    if request.method not in SAFE_METHODS:
+        sent = request.headers.get(CSRF_HEADER, "")
+        if not sent or not hmac.compare_digest(hash_token(sent), sess.csrf_hash):
+            raise HTTPException(403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the "
+                                     f"{CSRF_COOKIE} cookie")
+    return Principal(sess.user, sess.user.role, "session")
+
+
+def require(role: Role):
+    """A dependency admitting principals whose role is at least ``role``."""
+
+    async def check(p: Annotated[Principal, Depends(principal)]) -> Principal:
+        if not p.role.allows(role):
+            raise HTTPException(403, f"this needs the {role.value} role; you are {p.role.value}")
+        return p
+
+    return check
+
+
+Viewer = Annotated[Principal, Depends(require(Role.VIEWER))]
+Labeler = Annotated[Principal, Depends(require(Role.LABELER))]
+Operator = Annotated[Principal, Depends(require(Role.OPERATOR))]
+Admin = Annotated[Principal, Depends(require(Role.ADMIN))]

@@ -1,0 +1,1 @@
+"""Routers by domain, mounted under /api by the app factory."""

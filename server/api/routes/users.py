@@ -1,0 +1,54 @@
+"""User management (admin only)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+from sqlalchemy import func, select
+
+from server.api.deps import Admin, Db, IdPath
+from server.api.schemas import UserCreate, UserOut, UserPatch
+from server.db.credentials import hash_password
+from server.db.models import Role, User
+
+router = APIRouter(prefix="/users", tags=["users"])
+
+
+def user_out(u: User) -> UserOut:
+    return UserOut(id=u.id, username=u.username, role=u.role, active=u.active, created_at=u.created_at)
+
+
+@router.post("", response_model=UserOut, status_code=201)
+async def create_user(body: UserCreate, p: Admin, s: Db) -> UserOut:
+    if await s.scalar(select(User.id).where(User.username == body.username)) is not None:
+        raise HTTPException(409, f"username {body.username!r} is taken")
+    u = User(username=body.username, password_hash=hash_password(body.password), role=body.role, active=True)
+    s.add(u)
+    await s.commit()
+    return user_out(u)
+
+
+@router.get("", response_model=list[UserOut])
+async def list_users(p: Admin, s: Db) -> list[UserOut]:
+    return [user_out(u) for u in (await s.scalars(select(User).order_by(User.id))).all()]
+
+
+@router.patch("/{user_id}", response_model=UserOut)
+async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, s: Db) -> UserOut:
+    u = await s.get(User, user_id)
+    if u is None:
+        raise HTTPException(404, f"no user {user_id}")
+    losing_admin = u.role == Role.ADMIN and u.active and (
+        (body.role is not None and body.role != Role.ADMIN) or body.active is False)
+    if losing_admin:
+        admins = await s.scalar(select(func.count()).select_from(User)
+                                .where(User.role == Role.ADMIN, User.active.is_(True)))
+        if admins <= 1:
+            raise HTTPException(409, "this is the last active admin; make another admin first")
+    if body.password is not None:
+        u.password_hash = hash_password(body.password)
+    if body.role is not None:
+        u.role = body.role
+    if body.active is not None:
+        u.active = body.active
+    await s.commit()
+    return user_out(u)

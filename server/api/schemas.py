@@ -1,0 +1,223 @@
+"""Request and response models of the API. Requests forbid unknown fields and use strict types, so a wrong
+field or type is a 422 naming it."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, field_validator, model_validator
+
+from server.db.models import Role
+from server.sgtm.policy import POLICIES
+from server.sim.tiers import KNOTS, POSITIONS, SEPARATIONS, TIGHTNESS
+from server.vision.backends import BACKENDS
+
+MAX_INT = 2**31 - 1
+Knot = Literal[tuple(KNOTS)]  # type: ignore[valid-type]
+Tightness = Literal[TIGHTNESS]  # type: ignore[valid-type]
+Position = Literal[POSITIONS]  # type: ignore[valid-type]
+Separation = Literal[SEPARATIONS]  # type: ignore[valid-type]
+Mode = Literal["A", "B", "C", "D", "E", "F"]
+
+
+def _strict_int(v: Any) -> Any:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValueError(f"must be an integer, not {type(v).__name__}")
+    return v
+
+
+Tier = Annotated[Literal[0, 1, 2], BeforeValidator(_strict_int)]
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+
+
+def _known(value: str | None, options, what: str) -> str | None:
+    if value is not None and value not in options:
+        raise ValueError(f"unknown {what} {value!r}; choose from {', '.join(sorted(options))}")
+    return value
+
+
+class TrialCreate(_Request):
+    tier: Tier
+    seed: StrictInt | None = Field(None, ge=0, le=MAX_INT, description="omitted: a random seed, stored")
+    knot: Knot | None = None
+    tightness: Tightness | None = None
+    position: Position | None = Field(None, description="tier 1 only")
+    separation: Separation | None = Field(None, description="tier 2 only")
+    policy: str = "sgtm1"
+    perception: str = "classical"
+    backend: Literal["sim", "robot"] | None = Field(None, description="omitted: the service's default backend")
+    time_cap_s: float | None = Field(None, gt=0, le=7200, description="omitted: the paper's cap for the tier")
+
+    _policy = field_validator("policy")(lambda v: _known(v, POLICIES, "policy"))
+    _perception = field_validator("perception")(lambda v: _known(v, BACKENDS, "perception backend"))
+
+    @model_validator(mode="after")
+    def _tier_fields(self) -> TrialCreate:
+        if self.tier == 0 and (self.knot or self.tightness):
+            raise ValueError("tier 0 has no knots: knot and tightness do not apply")
+        if self.position is not None and self.tier != 1:
+            raise ValueError("position applies to tier 1 only")
+        if self.separation is not None and self.tier != 2:
+            raise ValueError("separation applies to tier 2 only")
+        return self
+
+
+class BatchCreate(_Request):
+    tiers: list[Tier] = Field([0, 1, 2], min_length=1, max_length=3)
+    per_tier: StrictInt = Field(12, ge=1, le=100)
+    seed: StrictInt = Field(0, ge=0, le=MAX_INT - 100)
+    policy: str = "sgtm1"
+    perception: str = "classical"
+    time_cap_s: float | None = Field(None, gt=0, le=7200)
+
+    _policy = field_validator("policy")(lambda v: _known(v, POLICIES, "policy"))
+    _perception = field_validator("perception")(lambda v: _known(v, BACKENDS, "perception backend"))
+
+    @field_validator("tiers")
+    @classmethod
+    def _unique(cls, v: list[int]) -> list[int]:
+        if len(set(v)) != len(v):
+            raise ValueError("tiers must not repeat")
+        return v
+
+
+class FailureCreate(_Request):
+    mode: Mode
+    note: str = Field("", max_length=4000)
+    refers_to: StrictInt | None = Field(None, ge=1, le=MAX_INT, description="an automatic record's id")
+    verdict: Literal["confirm", "override"] | None = None
+
+    @model_validator(mode="after")
+    def _pair(self) -> FailureCreate:
+        if (self.refers_to is None) != (self.verdict is None):
+            raise ValueError("refers_to and verdict go together: confirm or override an automatic record")
+        return self
+
+
+class Login(_Request):
+    username: str = Field(min_length=1, max_length=64)
+    password: str = Field(min_length=1, max_length=256)
+
+
+class UserCreate(_Request):
+    username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    password: str = Field(min_length=8, max_length=256)
+    role: Role = Role.VIEWER
+
+
+class UserPatch(_Request):
+    password: str | None = Field(None, min_length=8, max_length=256)
+    role: Role | None = None
+    active: bool | None = Field(None, strict=True)
+
+
+class TokenCreate(_Request):
+    name: str = Field(min_length=1, max_length=100)
+    role: Role | None = Field(None, description="at most your own role; omitted: your role")
+    expires_in_days: float | None = Field(None, gt=0, le=3650)
+
+
+# ---------------------------------------------------------------------- responses
+class UserOut(BaseModel):
+    id: int
+    username: str
+    role: Role
+    active: bool
+    created_at: datetime
+
+
+class MeOut(UserOut):
+    auth: Literal["session", "token"]
+    csrf_token: str | None = None  # the session's CSRF token (only right after login)
+
+
+class TokenOut(BaseModel):
+    id: int
+    name: str
+    prefix: str
+    role: Role
+    created_at: datetime
+    expires_at: datetime | None
+    last_used_at: datetime | None
+    revoked: bool
+
+
+class TokenCreated(TokenOut):
+    token: str = Field(description="shown once; only its hash is stored")
+
+
+class FailureOut(BaseModel):
+    id: int
+    mode: str
+    source: str
+    note: str
+    author: str | None
+    refers_to: int | None
+    verdict: str | None
+    created_at: datetime
+
+
+class TrialOut(BaseModel):
+    id: int
+    status: str
+    tier: int
+    knot: str | None
+    tightness: str | None
+    position: str | None
+    separation: str | None
+    seed: int
+    policy: str
+    perception: str
+    backend: str
+    time_cap_s: float | None
+    batch_id: int | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    attempt: int
+    error: str | None
+    cancel_requested: bool
+    actions: int
+    current_primitive: str | None
+    clock_s: float
+    result: dict[str, Any] | None
+    failure_modes: list[str] = Field(description="effective modes: automatic ones not overridden, plus operators'")
+
+
+class TrialPage(BaseModel):
+    items: list[TrialOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class EventOut(BaseModel):
+    id: int
+    attempt: int
+    seq: int
+    type: str
+    t: float
+    payload: dict[str, Any]
+    created_at: datetime
+
+
+class FrameOut(BaseModel):
+    n: int
+    attempt: int
+    frame_id: int
+    purpose: str
+    t: float
+    urls: dict[str, str]
+
+
+class BatchOut(BaseModel):
+    id: int
+    params: dict[str, Any]
+    created_at: datetime
+    progress: dict[str, int]
+    trial_ids: list[int]
+    tables: dict[str, Any]

@@ -1,0 +1,22 @@
+"""What the running service holds: settings, the database, the event bus, the job runner, the login throttle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
+
+from server.api.throttle import LoginThrottle
+from server.config import Settings
+from server.jobs.bus import EventBus
+from server.jobs.runner import JobRunner
+
+
+@dataclass
+class Services:
+    settings: Settings
+    engine: AsyncEngine
+    sm: async_sessionmaker
+    bus: EventBus
+    runner: JobRunner | None
+    throttle: LoginThrottle

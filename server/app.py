@@ -1,0 +1,78 @@
+"""The FastAPI app factory: migrations and the first admin on start, the job runner in the lifespan, the API
+routers under /api with OpenAPI at /api/docs."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from sqlalchemy import func, select
+
+from server.api import errors
+from server.api.routes import auth, batches, frames, health, metrics, trials, users
+from server.api.state import Services
+from server.api.throttle import LoginThrottle
+from server.config import Settings
+from server.db.credentials import hash_password, random_password
+from server.db.engine import make_engine, make_sessionmaker
+from server.db.migrate import upgrade_async
+from server.db.models import Role, User
+from server.jobs.bus import EventBus
+from server.jobs.robot_backend import RobotBackend
+from server.jobs.runner import JobRunner
+
+log = logging.getLogger("sgtm")
+
+
+async def ensure_admin(sm, password: str | None, announce=print) -> str | None:
+    """Create ``admin`` on first start. Returns the password when it was generated (printed once, never stored)."""
+    async with sm() as s:
+        if await s.scalar(select(func.count()).select_from(User)):
+            return None
+        generated = password is None
+        pw = password or random_password()
+        s.add(User(username="admin", password_hash=hash_password(pw), role=Role.ADMIN, active=True))
+        await s.commit()
+    if generated:
+        announce(f"sgtm: created user 'admin' with password {pw} (shown once; set SGTM_ADMIN_PASSWORD to choose it)")
+        return pw
+    announce("sgtm: created user 'admin' with the password from SGTM_ADMIN_PASSWORD")
+    return None
+
+
+def create_app(settings: Settings | None = None, *, robot: RobotBackend | None = None, announce=print) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        settings.trials_dir.mkdir(parents=True, exist_ok=True)
+        await upgrade_async(settings.db_url)
+        engine = make_engine(settings.db_url)
+        sm = make_sessionmaker(engine)
+        await ensure_admin(sm, settings.admin_password, announce)
+        bus = EventBus()
+        runner = JobRunner(sm, settings, bus, robot) if settings.run_jobs else None
+        app.state.services = Services(settings, engine, sm, bus, runner,
+                                      LoginThrottle(settings.login_max_failures, settings.login_window_s))
+        if runner is not None:
+            await runner.start()
+        try:
+            yield
+        finally:
+            if runner is not None:
+                await runner.stop()
+            await engine.dispose()
+
+    app = FastAPI(title="SGTM cable untangling", version="0.1.0", lifespan=lifespan, docs_url="/api/docs",
+                  openapi_url="/api/openapi.json", redoc_url=None,
+                  description="Runs SGTM untangling trials (Shivakumar et al., RSS 2022) as persisted jobs on the "
+                              "simulator or an attached YuMi + PhoXi.")
+    errors.install(app)
+    for r in (auth.router, users.router, trials.router, frames.router, metrics.router, batches.router,
+              health.router):
+        app.include_router(r, prefix="/api")
+    app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
+    return app

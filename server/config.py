@@ -1,0 +1,48 @@
+"""Service settings: command-line flags override ``SGTM_*`` environment variables, which override defaults."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from server.db.engine import sqlite_url
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="SGTM_", extra="ignore")
+
+    host: str = "127.0.0.1"  # loopback unless an operator opens it deliberately
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Path("data")  # SQLite database, trial records (events, frames), checkpoints
+    database_url: str | None = None  # None: SQLite (WAL) at data_dir/sgtm.db; postgresql://... for labs
+    backend: Literal["sim", "robot"] = "sim"  # default for new trials; "robot" means a YuMi + PhoXi is attached
+    workers: int = Field(2, ge=1, le=64)  # simulated trials in parallel, each in its own process
+
+    # Job runner
+    heartbeat_s: float = Field(5.0, gt=0)
+    stale_after_s: float = Field(30.0, gt=0)  # a running job whose heartbeat is older belongs to a dead worker
+    sim_crash_policy: Literal["requeue", "interrupt"] = "requeue"  # robot trials are always interrupted
+    sim_max_attempts: int = Field(2, ge=1)
+    worker_nice: int = Field(10, ge=0, le=19)  # simulation processes yield the CPU to the API
+    cancel_grace_s: float = Field(60.0, gt=0)  # wall time a cancelled trial gets to reach a safe point
+    batch_priority: int = 10  # batch trials queue behind single launches (lower runs first)
+    run_jobs: bool = True  # False: a web-only process (``sgtm worker`` would run the jobs)
+
+    # Accounts and HTTP
+    admin_password: str | None = None  # SGTM_ADMIN_PASSWORD; otherwise random, printed once on first start
+    session_ttl_h: float = Field(12.0, gt=0)
+    cookie_secure: bool = False  # set behind HTTPS
+    max_body_bytes: int = Field(1_000_000, gt=0)
+    login_max_failures: int = Field(5, ge=1)
+    login_window_s: float = Field(300.0, gt=0)
+
+    @property
+    def db_url(self) -> str:
+        return self.database_url or sqlite_url(self.data_dir / "sgtm.db")
+
+    @property
+    def trials_dir(self) -> Path:
+        return self.data_dir / "trials"

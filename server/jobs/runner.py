@@ -1,0 +1,257 @@
+"""The job runner: claims queued trials, runs simulated ones in worker processes (up to ``workers`` at once) and
+robot ones one at a time in process, sends heartbeats, watches for cancels, and recovers after crashes."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sqlalchemy import select
+from sqlalchemy.ext.asyncio import async_sessionmaker
+
+from server.config import Settings
+from server.db.models import Job, JobKind, JobStatus, Trial
+from server.jobs import store
+from server.jobs.bus import EventBus
+from server.jobs.ingest import TrialIngest
+from server.jobs.robot_backend import NoRobot, RobotBackend
+from server.jobs.trial_process import TrialProcess
+
+log = logging.getLogger("sgtm.jobs")
+
+
+@dataclass
+class _Running:
+    job_id: int
+    trial_id: int
+    kind: JobKind
+    task: asyncio.Task | None = None
+    cancel: asyncio.Event = field(default_factory=asyncio.Event)
+
+
+def spec_of(job: Job, trial: Trial) -> dict:
+    """What the worker runs: the spec as launched (unset scene choices stay unset, so (tier, seed) means the
+    same scene everywhere), falling back to the trial row."""
+    if job.params.get("spec"):
+        return dict(job.params["spec"])
+    return {"tier": trial.tier, "seed": trial.seed, "knot": trial.knot, "tightness": trial.tightness,
+            "position": trial.position, "separation": trial.separation, "policy": trial.policy,
+            "perception": trial.perception, "backend": trial.backend, "time_cap_s": trial.time_cap_s}
+
+
+class JobRunner:
+    def __init__(self, sm: async_sessionmaker, settings: Settings, bus: EventBus,
+                 robot: RobotBackend | None = None) -> None:
+        self.sm, self.settings, self.bus = sm, settings, bus
+        self.robot = robot or NoRobot()
+        self.worker_id = store.worker_id()
+        self.running: dict[int, _Running] = {}
+        self._wake = asyncio.Event()
+        self._tasks: list[asyncio.Task] = []
+        self._stopping = False
+        self.started = False
+        self.recovered: list[store.Recovered] = []
+
+    @property
+    def data_dir(self) -> Path:
+        return self.settings.data_dir
+
+    def slots(self, kind: JobKind) -> int:
+        busy = sum(r.kind == kind for r in self.running.values())
+        cap = self.settings.workers if kind == JobKind.SIM_TRIAL else 1  # one robot: one serial queue
+        return cap - busy
+
+    # ------------------------------------------------------------------ lifecycle
+    async def start(self) -> None:
+        await self.recover()
+        self._tasks = [asyncio.create_task(self._claim_loop(), name="jobs-claim"),
+                       asyncio.create_task(self._watch_loop(), name="jobs-watch")]
+        self.started = True
+
+    async def stop(self) -> None:
+        """Graceful shutdown: simulated trials are killed and left to crash recovery (requeued on the next start,
+        by the same rule as after a crash); a robot trial is cancelled through its safe stop and interrupted."""
+        self._stopping = True
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await t
+        for r in list(self.running.values()):
+            if r.task is not None:
+                r.task.cancel()
+        for r in list(self.running.values()):
+            if r.task is not None:
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await r.task
+        self.started = False
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    async def recover(self) -> list[store.Recovered]:
+        rec = await store.recover(self.sm, stale_after_s=self.settings.stale_after_s,
+                                  sim_policy=self.settings.sim_crash_policy,
+                                  sim_max_attempts=self.settings.sim_max_attempts)
+        for r in rec:
+            trial_id = await self._trial_of(r.job_id)
+            if trial_id is not None:
+                ing = TrialIngest(self.sm, self.bus, self.data_dir, trial_id, r.attempt)
+                await ing.note(f"worker {r.previous_worker} died during attempt {r.attempt}: "
+                               + ("requeued" if r.status == JobStatus.QUEUED else "interrupted"),
+                               status=r.status.value)
+            log.warning("job %s (%s) recovered as %s", r.job_id, r.kind.value, r.status.value)
+        self.recovered += rec
+        if rec:
+            self.wake()
+        return rec
+
+    async def _trial_of(self, job_id: int) -> int | None:
+        async with self.sm() as s:
+            return await s.scalar(select(Trial.id).where(Trial.job_id == job_id))
+
+    # ------------------------------------------------------------------ loops
+    async def _claim_loop(self) -> None:
+        while not self._stopping:
+            claimed = False
+            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL):
+                while self.slots(kind) > 0:
+                    try:
+                        job_id = await store.claim(self.sm, kind, self.worker_id)
+                    except Exception:  # database briefly unavailable: try again on the next round
+                        log.exception("claim failed")
+                        job_id = None
+                    if job_id is None:
+                        break
+                    claimed = True
+                    await self._launch(job_id, kind)
+            if not claimed:
+                self._wake.clear()
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(1.0):
+                        await self._wake.wait()
+
+    async def _watch_loop(self) -> None:
+        """Heartbeats for running jobs, cancel flags set by other processes, and periodic recovery."""
+        last_beat = last_recover = 0.0
+        loop = asyncio.get_running_loop()
+        while not self._stopping:
+            await asyncio.sleep(0.5)
+            now = loop.time()
+            ids = list(self.running)
+            try:
+                for job_id in await store.cancel_requested(self.sm, ids):
+                    self.cancel_local(job_id)
+                if now - last_beat >= self.settings.heartbeat_s:
+                    await store.heartbeat(self.sm, ids, self.worker_id)
+                    last_beat = now
+                if now - last_recover >= self.settings.stale_after_s:
+                    await self.recover()
+                    last_recover = now
+            except Exception:
+                log.exception("runner watch loop")
+
+    def cancel_local(self, job_id: int) -> bool:
+        r = self.running.get(job_id)
+        if r is None:
+            return False
+        r.cancel.set()
+        return True
+
+    # ------------------------------------------------------------------ execution
+    async def _launch(self, job_id: int, kind: JobKind) -> None:
+        async with self.sm() as s:
+            job = await s.get(Job, job_id)
+            trial = await s.scalar(select(Trial).where(Trial.job_id == job_id))
+        if trial is None:
+            await store.finish(self.sm, job_id, JobStatus.FAILED, "job has no trial")
+            return
+        r = _Running(job_id, trial.id, kind)
+        self.running[job_id] = r
+        runner = self._run_sim if kind == JobKind.SIM_TRIAL else self._run_robot
+        r.task = asyncio.create_task(self._guard(r, runner(r, spec_of(job, trial), job.attempt)),
+                                     name=f"job-{job_id}")
+
+    async def _guard(self, r: _Running, coro) -> None:
+        try:
+            status, error = await coro
+            await store.finish(self.sm, r.job_id, status, error)
+        except asyncio.CancelledError:
+            raise
+        except Exception as e:
+            log.exception("job %s failed", r.job_id)
+            await store.finish(self.sm, r.job_id, JobStatus.FAILED, f"{type(e).__name__}: {e}")
+        finally:
+            self.running.pop(r.job_id, None)
+            self.bus.publish(r.trial_id)
+            self.wake()
+
+    async def _run_sim(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
+        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
+        ingest.dir.mkdir(parents=True, exist_ok=True)
+        proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice)
+        error: str | None = None
+
+        async def on_cancel() -> None:
+            await r.cancel.wait()
+            proc.cancel()
+            await asyncio.sleep(self.settings.cancel_grace_s)
+            proc.kill()
+
+        canceller = asyncio.create_task(on_cancel())
+        try:
+            async for kind, payload in proc.messages():
+                if kind == "event":
+                    await ingest.event(payload)
+                elif kind == "error":
+                    error = str(payload)
+            code = await proc.join()
+        except asyncio.CancelledError:
+            proc.kill()  # service shutdown: the job stays running for crash recovery to requeue
+            raise
+        finally:
+            canceller.cancel()
+        return self._final(ingest, r, error, code)
+
+    def _final(self, ingest: TrialIngest, r: _Running, error: str | None, code: int | None
+               ) -> tuple[JobStatus, str | None]:
+        fin = ingest.finished
+        if fin is not None and fin.get("reason") == "cancelled":
+            return JobStatus.CANCELLED, None
+        if fin is not None:
+            return JobStatus.SUCCEEDED, None
+        if r.cancel.is_set():
+            return JobStatus.CANCELLED, error
+        return JobStatus.FAILED, error or f"trial process exited with code {code} before finishing"
+
+    async def _run_robot(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
+        """A robot trial runs in this process (the robot drivers are async I/O), one at a time."""
+        from server.sgtm.recording import TrialRecorder
+        from server.sgtm.trial import run_trial
+        from server.vision.backends import make
+
+        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
+        session = await self.robot.open(spec)
+        recorder = TrialRecorder(ingest.dir)
+
+        async def sink(ev, obs) -> None:
+            await recorder(ev, obs)
+            await ingest.event(ev.model_dump(mode="json"))
+
+        try:
+            perception = make(spec["perception"])
+            await run_trial(session.robot, session.camera, perception, spec["policy"], tier=spec["tier"],
+                            sink=sink, truth=session.truth, seed=spec["seed"], config=spec,
+                            start_state=session.start_state, cap_s=spec.get("time_cap_s"), cancel=r.cancel,
+                            cable_radius_m=session.cable_radius_m)
+        except asyncio.CancelledError:
+            await asyncio.shield(session.robot.stop())
+            await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial")
+            raise
+        finally:
+            recorder.close()
+            await asyncio.to_thread(session.close)
+        return self._final(ingest, r, None, 0)

@@ -1,0 +1,130 @@
+"""Queue operations on the ``jobs`` table: enqueue, atomic claim, heartbeats, finish, cancel and crash recovery."""
+
+from __future__ import annotations
+
+import os
+import socket
+from dataclasses import dataclass
+from datetime import timedelta
+
+from sqlalchemy import select, update
+from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
+
+from server.db.base import utcnow
+from server.db.models import Job, JobKind, JobStatus
+
+
+def worker_id() -> str:
+    """host:pid, so recovery can tell a dead local worker at once instead of waiting for its heartbeat to age."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _local_worker_dead(wid: str | None) -> bool:
+    if not wid or ":" not in wid:
+        return False
+    host, _, pid = wid.rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return False
+    if int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+async def claim(sm: async_sessionmaker, kind: JobKind, wid: str) -> int | None:
+    """Take the next queued job of ``kind``: one UPDATE ... WHERE status='queued' RETURNING, so two claimers never
+    get the same job (on PostgreSQL the candidate row is also locked with SKIP LOCKED)."""
+    async with sm() as s, s.begin():
+        pick = (select(Job.id).where(Job.status == JobStatus.QUEUED, Job.kind == kind)
+                .order_by(Job.priority, Job.id).limit(1))
+        if s.bind.dialect.name == "postgresql":
+            pick = pick.with_for_update(skip_locked=True)
+        now = utcnow()
+        stmt = (update(Job).where(Job.id == pick.scalar_subquery(), Job.status == JobStatus.QUEUED)
+                .values(status=JobStatus.RUNNING, worker_id=wid, started_at=now, heartbeat_at=now,
+                        attempt=Job.attempt + 1)
+                .returning(Job.id)
+                .execution_options(synchronize_session=False))
+        return (await s.execute(stmt)).scalar_one_or_none()
+
+
+async def heartbeat(sm: async_sessionmaker, ids: list[int], wid: str) -> None:
+    if not ids:
+        return
+    async with sm() as s, s.begin():
+        await s.execute(update(Job).where(Job.id.in_(ids), Job.worker_id == wid, Job.status == JobStatus.RUNNING)
+                        .values(heartbeat_at=utcnow()).execution_options(synchronize_session=False))
+
+
+async def finish(sm: async_sessionmaker, job_id: int, status: JobStatus, error: str | None = None) -> None:
+    async with sm() as s, s.begin():
+        await s.execute(update(Job).where(Job.id == job_id)
+                        .values(status=status, error=error, finished_at=utcnow(), cancel_requested=False)
+                        .execution_options(synchronize_session=False))
+
+
+async def cancel_requested(sm: async_sessionmaker, ids: list[int]) -> set[int]:
+    if not ids:
+        return set()
+    async with sm() as s:
+        rows = await s.execute(select(Job.id).where(Job.id.in_(ids), Job.cancel_requested.is_(True)))
+        return {r[0] for r in rows}
+
+
+async def request_cancel(s: AsyncSession, job: Job) -> JobStatus:
+    """Cancel a queued job at once; flag a running one (its runner stops it at the next safe point)."""
+    if job.status == JobStatus.QUEUED:
+        res = await s.execute(update(Job).where(Job.id == job.id, Job.status == JobStatus.QUEUED)
+                              .values(status=JobStatus.CANCELLED, finished_at=utcnow())
+                              .execution_options(synchronize_session=False))
+        if res.rowcount == 1:
+            return JobStatus.CANCELLED
+        await s.refresh(job)
+    if job.status == JobStatus.RUNNING:
+        await s.execute(update(Job).where(Job.id == job.id).values(cancel_requested=True)
+                        .execution_options(synchronize_session=False))
+    return job.status
+
+
+@dataclass(frozen=True)
+class Recovered:
+    job_id: int
+    kind: JobKind
+    status: JobStatus  # queued again, or interrupted
+    previous_worker: str | None
+    attempt: int
+
+
+async def recover(sm: async_sessionmaker, *, stale_after_s: float, sim_policy: str, sim_max_attempts: int
+                  ) -> list[Recovered]:
+    """Jobs a dead worker left ``running``: robot trials become ``interrupted`` (the cable and robot are in an
+    unknown state, an operator must reset them); simulated trials are requeued while attempts remain, by policy."""
+    cutoff = utcnow() - timedelta(seconds=stale_after_s)
+    out: list[Recovered] = []
+    async with sm() as s, s.begin():
+        running = (await s.execute(select(Job).where(Job.status == JobStatus.RUNNING))).scalars().all()
+        for job in running:
+            stale = job.heartbeat_at is None or job.heartbeat_at < cutoff
+            if not (stale or _local_worker_dead(job.worker_id)):
+                continue
+            requeue = (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue"
+                       and job.attempt < min(job.max_attempts, sim_max_attempts))
+            new = JobStatus.QUEUED if requeue else JobStatus.INTERRUPTED
+            values: dict = {"status": new, "cancel_requested": False}
+            if requeue:
+                values.update(worker_id=None, heartbeat_at=None)
+            else:
+                values.update(finished_at=utcnow(),
+                              error=f"interrupted: worker {job.worker_id} stopped while the job ran"
+                                    + ("; reset the cable and the robot, then relaunch"
+                                       if job.kind == JobKind.ROBOT_TRIAL else ""))
+            res = await s.execute(update(Job).where(Job.id == job.id, Job.status == JobStatus.RUNNING)
+                                  .values(**values).execution_options(synchronize_session=False))
+            if res.rowcount == 1:
+                out.append(Recovered(job.id, job.kind, new, job.worker_id, job.attempt))
+    return out

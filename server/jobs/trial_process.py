@@ -1,0 +1,101 @@
+"""A simulated trial in its own process: the API's event loop stays free while physics and rendering run.
+
+The child records the trial to its attempt directory (events.jsonl, frames) and sends every event to the parent
+over a pipe as it happens; the parent commits them. Cancel arrives as a multiprocessing event; the child also
+exits when its parent dies (so a killed service leaves no orphaned simulations).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import multiprocessing as mp
+import os
+import signal
+import threading
+from collections.abc import AsyncIterator
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any
+
+Message = tuple[str, Any]  # ("event", event dict) | ("error", text)
+
+
+def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the service, which decides
+    if nice:
+        os.nice(nice)
+    parent = os.getppid()
+
+    from server.sgtm.sim_trial import run_sim_trial
+    from server.sgtm.trial import TrialSpec
+
+    async def main() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+
+        def watch() -> None:
+            while not cancel.wait(0.5):
+                if os.getppid() != parent:
+                    os._exit(3)
+            loop.call_soon_threadsafe(stop.set)
+
+        threading.Thread(target=watch, daemon=True, name="cancel-watch").start()
+        await run_sim_trial(TrialSpec(**spec), out=Path(out_dir),
+                            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))), cancel=stop)
+
+    try:
+        asyncio.run(main())
+    except BrokenPipeError:
+        os._exit(3)
+    except BaseException as e:  # reported to the parent, which marks the job failed with this message
+        with contextlib.suppress(OSError):
+            conn.send(("error", f"{type(e).__name__}: {e}"))
+    finally:
+        conn.close()
+
+
+class TrialProcess:
+    """Parent-side handle: start the child, read its messages without blocking the loop, cancel, kill."""
+
+    def __init__(self, spec: dict, out_dir: Path, nice: int = 10) -> None:
+        ctx = mp.get_context("spawn")  # never fork a process that runs an event loop and threads
+        self._conn, child_conn = ctx.Pipe(duplex=False)
+        self._cancel = ctx.Event()
+        self.process = ctx.Process(target=_child, args=(spec, str(out_dir), child_conn, self._cancel, nice),
+                                   name="sgtm-sim-trial", daemon=True)
+        self.process.start()
+        child_conn.close()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+
+    async def messages(self) -> AsyncIterator[Message]:
+        """Messages until the child closes its end of the pipe."""
+        loop = asyncio.get_running_loop()
+        queue: asyncio.Queue[Message | None] = asyncio.Queue()
+        fd = self._conn.fileno()
+
+        def readable() -> None:
+            try:
+                while self._conn.poll():
+                    queue.put_nowait(self._conn.recv())
+            except (EOFError, OSError):
+                loop.remove_reader(fd)
+                queue.put_nowait(None)
+
+        loop.add_reader(fd, readable)
+        try:
+            while (msg := await queue.get()) is not None:
+                yield msg
+        finally:
+            loop.remove_reader(fd)
+
+    async def join(self) -> int | None:
+        await asyncio.to_thread(self.process.join)
+        self._conn.close()
+        return self.process.exitcode

@@ -1,0 +1,160 @@
+"""``sgtm serve``, ``sgtm db upgrade|set-password`` and ``sgtm bench api``: the service's command line."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import errno
+import json
+import os
+import socket
+import sys
+from pathlib import Path
+
+from server.cli_error import CliError
+
+
+def _settings(args: argparse.Namespace):
+    from pydantic import ValidationError
+
+    from server.config import Settings
+    from server.db.engine import normalise_url
+
+    over = {k: v for k, v in {"host": getattr(args, "host", None), "port": getattr(args, "port", None),
+                              "data_dir": args.data_dir, "database_url": args.database_url,
+                              "backend": getattr(args, "backend", None),
+                              "workers": getattr(args, "workers", None)}.items() if v is not None}
+    try:
+        settings = Settings(**over)
+    except ValidationError as e:
+        raise CliError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}"
+                                 for err in e.errors())) from None
+    try:
+        normalise_url(settings.db_url)
+    except Exception as e:
+        raise CliError(f"--database-url: {e}") from None
+    try:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"--data-dir {settings.data_dir}: {e.strerror}") from None
+    return settings
+
+
+def _check_port(host: str, port: int) -> None:
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            why = "is in use" if e.errno == errno.EADDRINUSE else f"cannot be bound ({e.strerror})"
+            raise CliError(f"--port {port} on {host} {why}") from None
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+
+    settings = _settings(args)
+    _check_port(settings.host, settings.port)
+    if settings.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
+    shown = "localhost" if settings.host in ("127.0.0.1", "::1") else settings.host
+    db = "SQLite in " + str(settings.data_dir) if settings.database_url is None else "PostgreSQL"
+    print(f"sgtm: serving on http://{shown}:{settings.port}/  (API docs: http://{shown}:{settings.port}/api/docs; "
+          f"backend {settings.backend}; {settings.workers} simulation workers; {db})", flush=True)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level,
+                timeout_graceful_shutdown=10)
+    return 0
+
+
+def _db_upgrade(args: argparse.Namespace) -> int:
+    from server.db.migrate import current, upgrade
+
+    settings = _settings(args)
+    try:
+        upgrade(settings.db_url, args.revision)
+        print(f"sgtm: database at revision {current(settings.db_url)}")
+    except (OSError, ConnectionError) as e:
+        raise CliError(f"cannot reach the database: {e}") from None
+    return 0
+
+
+def _set_password(args: argparse.Namespace) -> int:
+    from server.db.credentials import random_password
+
+    settings = _settings(args)
+    pw = args.password or os.environ.get("SGTM_NEW_PASSWORD") or random_password()
+    if len(pw) < 8:
+        raise CliError("--password: at least 8 characters")
+
+    async def go() -> bool:
+        from sqlalchemy import update
+
+        from server.db.credentials import hash_password
+        from server.db.engine import make_engine, make_sessionmaker
+        from server.db.migrate import upgrade_async
+        from server.db.models import User
+
+        await upgrade_async(settings.db_url)
+        engine = make_engine(settings.db_url)
+        try:
+            async with make_sessionmaker(engine)() as s:
+                res = await s.execute(update(User).where(User.username == args.username)
+                                      .values(password_hash=hash_password(pw)))
+                await s.commit()
+                return res.rowcount == 1
+        finally:
+            await engine.dispose()
+
+    if not asyncio.run(go()):
+        raise CliError(f"no user {args.username!r}")
+    print(f"sgtm: new password for {args.username}: {pw}" if not args.password else
+          f"sgtm: password of {args.username} changed")
+    return 0
+
+
+def _bench_api(args: argparse.Namespace) -> int:
+    from server.bench.api import describe, run
+
+    out = run(clients=args.clients, duration_s=args.duration, sim_trials=args.sim_trials,
+              listed=args.listed, database_url=args.database_url, progress=not args.json)
+    print(json.dumps(out) if args.json else "\n".join(describe(out)))
+    return 0
+
+
+def _db_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
+    p.add_argument("--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the "
+                                          "data directory)")
+
+
+def add_service_commands(sub, bench) -> None:
+    sv = sub.add_parser("serve", help="run the web service (API, job runner) under uvicorn")
+    sv.add_argument("--host", help="bind address (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, help="default 8000")
+    _db_args(sv)
+    sv.add_argument("--backend", choices=("sim", "robot"), help="default sim; robot: a YuMi + PhoXi is attached")
+    sv.add_argument("--workers", type=int, help="simulated trials in parallel (default 2)")
+    sv.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
+    sv.set_defaults(func=_serve)
+
+    db = sub.add_parser("db", help="database commands").add_subparsers(dest="db_command", required=True)
+    up = db.add_parser("upgrade", help="apply the Alembic migrations")
+    _db_args(up)
+    up.add_argument("--revision", default="head")
+    up.set_defaults(func=_db_upgrade)
+    pw = db.add_parser("set-password", help="set a user's password (random and printed unless --password)")
+    pw.add_argument("username")
+    pw.add_argument("--password")
+    _db_args(pw)
+    pw.set_defaults(func=_set_password)
+
+    ba = bench.add_parser("api", help="GET /api/trials latency under concurrent clients while sim trials run")
+    ba.add_argument("--clients", type=int, default=50)
+    ba.add_argument("--duration", type=float, default=20.0, help="seconds of load")
+    ba.add_argument("--sim-trials", type=int, default=2, help="simulated trials running during the load")
+    ba.add_argument("--listed", type=int, default=50, help="trials in the database (the page the clients read)")
+    ba.add_argument("--database-url", help="PostgreSQL instead of a fresh SQLite")
+    ba.add_argument("--json", action="store_true")
+    ba.set_defaults(func=_bench_api)

@@ -1,0 +1,124 @@
+"""Accounts: cookie sessions with CSRF protection, bearer tokens (hashed, revocable), throttled logins, the
+first admin."""
+
+from __future__ import annotations
+
+import httpx
+from sqlalchemy import select
+
+from server.db.models import ApiToken, User, UserSession
+from tests.api.conftest import Api, running_app
+
+
+async def test_login_session_me_and_logout(api: Api) -> None:
+    c, csrf = await api.session("operator", "operator-password")
+    me = (await c.get("/api/me")).json()
+    assert me["username"] == "operator" and me["role"] == "operator" and me["auth"] == "session"
+    cookies = [v.lower() for k, v in (await httpx.AsyncClient(transport=api.client._transport,
+                                                               base_url="http://testserver").post(
+        "/api/auth/login", json={"username": "operator", "password": "operator-password"})).headers.multi_items()
+        if k == "set-cookie"]
+    assert any(c_.startswith("sgtm_session=") and "httponly" in c_ and "samesite=lax" in c_ for c_ in cookies)
+    r = await c.post("/api/auth/logout", headers={"X-CSRF-Token": csrf})
+    assert r.status_code == 204
+    assert (await c.get("/api/me")).status_code == 401
+    await c.aclose()
+
+
+async def test_cookie_writes_need_the_csrf_header(api: Api) -> None:
+    c, csrf = await api.session("operator", "operator-password")
+    r = await c.post("/api/trials", json={"tier": 0})
+    assert r.status_code == 403 and "CSRF" in r.json()["detail"]
+    r = await c.post("/api/trials", json={"tier": 0}, headers={"X-CSRF-Token": "wrong"})
+    assert r.status_code == 403
+    r = await c.post("/api/trials", json={"tier": 0}, headers={"X-CSRF-Token": csrf})
+    assert r.status_code == 201
+    assert (await c.get("/api/trials")).status_code == 200  # reads need no header
+    await c.aclose()
+
+
+async def test_tokens_are_hashed_usable_and_revocable(api: Api) -> None:
+    c = api.client
+    h = api.auth("viewer")
+    assert (await c.get("/api/me", headers=h)).json()["auth"] == "token"
+    made = await c.post("/api/tokens", json={"name": "script"}, headers=h)
+    assert made.status_code == 201
+    raw, tid = made.json()["token"], made.json()["id"]
+    async with api.app.state.services.sm() as s:
+        stored = (await s.scalars(select(ApiToken))).all()
+        assert all(raw not in (t.token_hash, t.prefix + "x") and len(t.token_hash) == 64 for t in stored)
+        users = (await s.scalars(select(User))).all()
+        assert all(u.password_hash.startswith("scrypt$") for u in users)
+        assert all(len(x.token_hash) == 64 for x in (await s.scalars(select(UserSession))).all())
+    bh = {"Authorization": f"Bearer {raw}"}
+    assert (await c.get("/api/trials", headers=bh)).status_code == 200
+    listed = (await c.get("/api/tokens", headers=h)).json()
+    assert {t["name"] for t in listed} == {"viewer", "script"} and all("token" not in t for t in listed)
+    # someone else's token is invisible to a non-admin
+    assert (await c.delete(f"/api/tokens/{tid}", headers=api.auth("operator"))).status_code == 404
+    assert (await c.delete(f"/api/tokens/{tid}", headers=h)).status_code == 204
+    r = await c.get("/api/trials", headers=bh)
+    assert r.status_code == 401 and "revoked" in r.json()["detail"]
+    assert (await c.get("/api/trials", headers={"Authorization": "Bearer nonsense"})).status_code == 401
+
+
+async def test_token_cannot_exceed_its_owners_role(api: Api) -> None:
+    r = await api.client.post("/api/tokens", json={"name": "x", "role": "admin"}, headers=api.auth("operator"))
+    assert r.status_code == 403
+    r = await api.client.post("/api/tokens", json={"name": "ro", "role": "viewer"}, headers=api.auth("operator"))
+    ro = {"Authorization": f"Bearer {r.json()['token']}"}
+    assert (await api.client.post("/api/trials", json={"tier": 0}, headers=ro)).status_code == 403
+
+
+async def test_disabled_user_loses_access(api: Api) -> None:
+    c = api.client
+    assert (await c.patch(f"/api/users/{api.user_ids['viewer']}", json={"active": False},
+                          headers=api.auth("admin"))).status_code == 200
+    assert (await c.get("/api/trials", headers=api.auth("viewer"))).status_code == 401
+
+
+async def test_last_admin_cannot_be_demoted(api: Api) -> None:
+    r = await api.client.patch(f"/api/users/{api.user_ids['admin']}", json={"role": "viewer"},
+                               headers=api.auth("admin"))
+    assert r.status_code == 409 and "last active admin" in r.json()["detail"]
+
+
+async def test_failed_logins_are_rate_limited(sqlite_api: Api) -> None:
+    c = httpx.AsyncClient(transport=sqlite_api.client._transport, base_url="http://testserver")
+    codes = [(await c.post("/api/auth/login", json={"username": "viewer", "password": "wrong"})).status_code
+             for _ in range(7)]
+    assert codes[:5] == [401] * 5 and codes[5:] == [429, 429]
+    r = await c.post("/api/auth/login", json={"username": "viewer", "password": "viewer-password"})
+    assert r.status_code == 429 and int(r.headers["retry-after"]) > 0  # even the right password waits
+    # another user is not locked out by this one's failures
+    assert (await c.post("/api/auth/login", json={"username": "operator", "password": "operator-password"})
+            ).status_code == 200
+    await c.aclose()
+
+
+async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp_path, sqlite_url) -> None:
+    from asgi_lifespan import LifespanManager
+
+    from server.app import create_app
+    from server.config import Settings
+
+    said: list[str] = []
+    app = create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url, run_jobs=False),
+                     announce=said.append)
+    async with LifespanManager(app) as mgr:
+        pw = said[0].split("password ")[1].split(" ")[0]
+        async with httpx.AsyncClient(transport=httpx.ASGITransport(app=mgr.app), base_url="http://t") as c:
+            assert (await c.post("/api/auth/login", json={"username": "admin", "password": pw})).status_code == 200
+    async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url,
+                                                   run_jobs=False), announce=said.append)):
+        pass
+    assert len(said) == 1  # not printed again, never stored in clear
+
+
+async def test_health_needs_no_auth(tmp_path, sqlite_url) -> None:
+    async with running_app(tmp_path / "d", sqlite_url, run_jobs=False) as (_app, c):
+        r = await c.get("/api/health")
+        assert r.status_code == 200  # a web-only process (no runner here) is healthy
+        body = r.json()
+        assert body["database"]["ok"] and body["runner"]["enabled"] is False
+        assert (await c.get("/api/me")).status_code == 401

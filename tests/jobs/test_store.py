@@ -1,0 +1,99 @@
+"""The queue on both databases: concurrent claimers take each job exactly once; crash recovery follows the
+rules (robot trials interrupted and never retried, simulated trials requeued while attempts remain)."""
+
+from __future__ import annotations
+
+import asyncio
+from datetime import timedelta
+
+import pytest
+from sqlalchemy import select
+
+from server.db.base import utcnow
+from server.db.engine import make_engine, make_sessionmaker
+from server.db.migrate import upgrade_async
+from server.db.models import Job, JobKind, JobStatus
+from server.jobs import store
+
+DEAD_LOCAL = f"{__import__('socket').gethostname()}:999999"  # no such pid here
+
+
+async def _setup(url: str):
+    await upgrade_async(url)
+    engine = make_engine(url)
+    return engine, make_sessionmaker(engine)
+
+
+def test_concurrent_claimers_take_each_job_exactly_once(db_url: str) -> None:
+    async def go() -> list[int]:
+        engine, sm = await _setup(db_url)
+        try:
+            async with sm() as s:
+                s.add_all([Job(kind=JobKind.SIM_TRIAL) for _ in range(5)])
+                s.add(Job(kind=JobKind.ROBOT_TRIAL))
+                await s.commit()
+
+            async def claimer(i: int) -> list[int]:
+                got = []
+                while (j := await store.claim(sm, JobKind.SIM_TRIAL, f"w{i}")) is not None:
+                    got.append(j)
+                return got
+
+            results = await asyncio.gather(*(claimer(i) for i in range(8)))
+            async with sm() as s:
+                jobs = (await s.scalars(select(Job).order_by(Job.id))).all()
+                assert [j.status for j in jobs] == [JobStatus.RUNNING] * 5 + [JobStatus.QUEUED]
+                assert all(j.attempt == 1 and j.heartbeat_at is not None for j in jobs[:5])
+            return sorted(x for r in results for x in r)
+        finally:
+            await engine.dispose()
+
+    claimed = asyncio.run(go())
+    assert claimed == [1, 2, 3, 4, 5]
+
+
+def test_claim_order_is_priority_then_age(sqlite_url: str) -> None:
+    async def go() -> list[int]:
+        engine, sm = await _setup(sqlite_url)
+        try:
+            async with sm() as s:
+                s.add_all([Job(kind=JobKind.SIM_TRIAL, priority=10), Job(kind=JobKind.SIM_TRIAL, priority=0),
+                           Job(kind=JobKind.SIM_TRIAL, priority=10)])
+                await s.commit()
+            return [await store.claim(sm, JobKind.SIM_TRIAL, "w") for _ in range(4)]
+        finally:
+            await engine.dispose()
+
+    assert asyncio.run(go()) == [2, 1, 3, None]
+
+
+@pytest.mark.parametrize("policy", ["requeue", "interrupt"])
+def test_recovery_rules_by_kind(db_url: str, policy: str) -> None:
+    async def go() -> dict[int, tuple[JobStatus, str | None]]:
+        engine, sm = await _setup(db_url)
+        try:
+            now = utcnow()
+            async with sm() as s:
+                s.add_all([
+                    Job(kind=JobKind.ROBOT_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
+                        heartbeat_at=now, max_attempts=1),
+                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
+                        heartbeat_at=now),
+                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=2, worker_id="otherhost:1",
+                        heartbeat_at=now - timedelta(minutes=5)),  # stale heartbeat, attempts used up
+                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id="otherhost:1",
+                        heartbeat_at=now),  # alive elsewhere: left alone
+                ])
+                await s.commit()
+            rec = await store.recover(sm, stale_after_s=30, sim_policy=policy, sim_max_attempts=2)
+            assert {r.job_id for r in rec} == {1, 2, 3}
+            async with sm() as s:
+                return {j.id: (j.status, j.error) for j in (await s.scalars(select(Job))).all()}
+        finally:
+            await engine.dispose()
+
+    out = asyncio.run(go())
+    assert out[1][0] == JobStatus.INTERRUPTED and "reset the cable and the robot" in out[1][1]
+    assert out[2][0] == (JobStatus.QUEUED if policy == "requeue" else JobStatus.INTERRUPTED)
+    assert out[3][0] == JobStatus.INTERRUPTED
+    assert out[4][0] == JobStatus.RUNNING

@@ -1,0 +1,92 @@
+"""A real ``sgtm serve`` process for tests that need uvicorn, streaming, or a kill -9."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+
+ADMIN_PASSWORD = "live-admin-password"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class LiveServer:
+    proc: subprocess.Popen
+    url: str
+    log: Path
+
+    def children(self) -> list[int]:
+        out = subprocess.run(["pgrep", "-P", str(self.proc.pid)], capture_output=True, text=True).stdout
+        return [int(x) for x in out.split()]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+
+    def kill9(self) -> None:
+        os.kill(self.proc.pid, signal.SIGKILL)
+        self.proc.wait(10)
+
+    def token(self) -> dict[str, str]:
+        """An admin bearer header."""
+        with httpx.Client(base_url=self.url, timeout=30) as c:
+            r = c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
+            r.raise_for_status()
+            t = c.post("/api/tokens", json={"name": "test"}, headers={"X-CSRF-Token": r.json()["csrf_token"]})
+            t.raise_for_status()
+            return {"Authorization": f"Bearer {t.json()['token']}"}
+
+
+def start(data_dir: Path, *, database_url: str | None = None, workers: int = 2, env: dict | None = None,
+          timeout_s: float = 90.0) -> LiveServer:
+    port = free_port()
+    data_dir.mkdir(parents=True, exist_ok=True)
+    log = data_dir / f"serve-{port}.log"
+    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data-dir", str(data_dir),
+           "--workers", str(workers), "--log-level", "warning"]
+    if database_url:
+        cmd += ["--database-url", database_url]
+    full_env = {**os.environ, "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD, "SGTM_HEARTBEAT_S": "1", **(env or {})}
+    fh = open(log, "ab")  # noqa: SIM115 - the process owns it
+    proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=full_env)
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"sgtm serve exited with {proc.returncode}:\n{log.read_text()}")
+        try:
+            if httpx.get(f"{url}/api/health", timeout=2).status_code == 200:
+                return LiveServer(proc, url, log)
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError(f"sgtm serve did not answer within {timeout_s} s:\n{log.read_text()}")
+
+
+def wait_for(predicate, timeout_s: float, what: str, every_s: float = 0.3):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = predicate()
+        if v:
+            return v
+        time.sleep(every_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
