@@ -3,6 +3,7 @@ routers under /api with OpenAPI at /api/docs."""
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -11,6 +12,7 @@ from fastapi import FastAPI
 from sqlalchemy import func, select
 
 from server.api import errors
+from server.api.cache import CommitCounter, CredentialCache, ResponseCache
 from server.api.routes import auth, batches, frames, health, metrics, trials, users
 from server.api.state import Services
 from server.api.throttle import LoginThrottle
@@ -51,14 +53,17 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         settings.trials_dir.mkdir(parents=True, exist_ok=True)
         await upgrade_async(settings.db_url)
         engine = make_engine(settings.db_url)
-        sm = make_sessionmaker(engine)
+        commits = CommitCounter()
+        sm = make_sessionmaker(engine, on_commit=commits.bump)
         await ensure_admin(sm, settings.admin_password, announce)
         bus = EventBus()
         runner = JobRunner(sm, settings, bus, robot) if settings.run_jobs else None
         app.state.services = Services(settings, engine, sm, bus, runner,
-                                      LoginThrottle(settings.login_max_failures, settings.login_window_s))
+                                      LoginThrottle(settings.login_max_failures, settings.login_window_s),
+                                      commits, ResponseCache(commits), CredentialCache())
         if runner is not None:
             await runner.start()
+        gc.freeze()  # the startup objects (models, routes, schemas) never need collecting: shorter GC pauses
         try:
             yield
         finally:

@@ -118,7 +118,7 @@ def _bench_api(args: argparse.Namespace) -> int:
     from server.bench.api import describe, run
 
     out = run(clients=args.clients, duration_s=args.duration, sim_trials=args.sim_trials,
-              listed=args.listed, database_url=args.database_url, progress=not args.json)
+              listed=args.listed, database_url=args.database_url, progress=not args.json, client=args.client)
     print(json.dumps(out) if args.json else "\n".join(describe(out)))
     return 0
 
@@ -156,5 +156,7 @@ def add_service_commands(sub, bench) -> None:
     ba.add_argument("--sim-trials", type=int, default=2, help="simulated trials running during the load")
     ba.add_argument("--listed", type=int, default=50, help="trials in the database (the page the clients read)")
     ba.add_argument("--database-url", help="PostgreSQL instead of a fresh SQLite")
+    ba.add_argument("--client", choices=("auto", "wrk", "httpx"), default="auto",
+                    help="load generator: wrk when installed (make bench installs it), else Python httpx")
     ba.add_argument("--json", action="store_true")
     ba.set_defaults(func=_bench_api)

@@ -58,34 +58,65 @@ def _unauthorized(msg: str = "not authenticated: log in or send Authorization: B
     return HTTPException(401, msg, headers={"WWW-Authenticate": "Bearer"})
 
 
-async def principal(request: Request, s: Db,
+async def principal(request: Request,
                     cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> Principal:
+    """Who is asking. Resolved credentials are cached briefly, so most requests touch no database here."""
+    svc = services(request)
+    cache = svc.credentials
     now = utcnow()
     if cred is not None:
-        tok = await s.scalar(select(ApiToken).where(ApiToken.token_hash == hash_token(cred.credentials)))
-        if tok is None or tok.revoked_at is not None or (tok.expires_at and tok.expires_at <= now):
+        digest = hash_token(cred.credentials)
+
+        async def lookup_token():
+            async with svc.sm() as s:
+                return await _resolve_token(s, digest, now)
+
+        hit = await cache.resolve("t:" + digest, lookup_token)
+        p, expires = hit
+        if expires is not None and expires <= now:
             raise _unauthorized("invalid, expired or revoked API token")
-        if not tok.user.active:
-            raise _unauthorized("this account is disabled")
-        if tok.last_used_at is None or now - tok.last_used_at > TOKEN_TOUCH:
-            await s.execute(update(ApiToken).where(ApiToken.id == tok.id).values(last_used_at=now))
-            await s.commit()
-        role = tok.role if tok.role is not None and tok.user.role.allows(tok.role) else tok.user.role
-        return Principal(tok.user, role, "token", tok.id)
+        return p
     cookie = request.cookies.get(SESSION_COOKIE)
     if not cookie:
         raise _unauthorized()
-    sess = await s.scalar(select(UserSession).where(UserSession.token_hash == hash_token(cookie)))
-    if sess is None or sess.revoked_at is not None or sess.expires_at <= now:
+    digest = hash_token(cookie)
+
+    async def lookup_session():
+        async with svc.sm() as s:
+            return await _resolve_session(s, digest)
+
+    hit = await cache.resolve("s:" + digest, lookup_session)
+    p, expires, csrf_hash = hit
+    if expires <= now:
+        raise _unauthorized("session expired: log in again")
+    if request.method not in SAFE_METHODS:
+        sent = request.headers.get(CSRF_HEADER, "")
+        if not sent or not hmac.compare_digest(hash_token(sent), csrf_hash):
+            raise HTTPException(403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the "
+                                     f"{CSRF_COOKIE} cookie")
+    return p
+
+
+async def _resolve_token(s: AsyncSession, token_hash: str, now) -> tuple[Principal, object]:
+    tok = await s.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash))
+    if tok is None or tok.revoked_at is not None or (tok.expires_at and tok.expires_at <= now):
+        raise _unauthorized("invalid, expired or revoked API token")
+    if not tok.user.active:
+        raise _unauthorized("this account is disabled")
+    if tok.last_used_at is None or now - tok.last_used_at > TOKEN_TOUCH:
+        await s.execute(update(ApiToken).where(ApiToken.id == tok.id).values(last_used_at=now))
+        await s.commit()
+    role = tok.role if tok.role is not None and tok.user.role.allows(tok.role) else tok.user.role
+    return Principal(tok.user, role, "token", tok.id), tok.expires_at
+
+
+async def _resolve_session(s: AsyncSession, token_hash: str) -> tuple[Principal, object, str]:
+    sess = await s.scalar(select(UserSession).where(UserSession.token_hash == token_hash))
+    if sess is None or sess.revoked_at is not None or sess.expires_at <= utcnow():
         raise _unauthorized("session expired: log in again")
     if not sess.user.active:
         raise _unauthorized("this account is disabled")
-    if request.method not in SAFE_METHODS:
-        sent = request.headers.get(CSRF_HEADER, "")
-        if not sent or not hmac.compare_digest(hash_token(sent), sess.csrf_hash):
-            raise HTTPException(403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the "
-                                     f"{CSRF_COOKIE} cookie")
-    return Principal(sess.user, sess.user.role, "session")
+    return Principal(sess.user, sess.user.role, "session"), sess.expires_at, sess.csrf_hash
 
 
 def require(role: Role):

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
 
+from server.api.cache import CommitCounter, CredentialCache, ResponseCache
 from server.api.throttle import LoginThrottle
 from server.config import Settings
 from server.jobs.bus import EventBus
@@ -20,3 +21,6 @@ class Services:
     bus: EventBus
     runner: JobRunner | None
     throttle: LoginThrottle
+    commits: CommitCounter
+    responses: ResponseCache
+    credentials: CredentialCache

@@ -3,11 +3,13 @@ URL."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from sqlalchemy import event
 from sqlalchemy.engine import make_url
 from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker, create_async_engine
+from sqlalchemy.orm import Session
 
 SUPPORTED = ("sqlite+aiosqlite", "postgresql+asyncpg")
 
@@ -46,8 +48,15 @@ def make_engine(url: str, **kw) -> AsyncEngine:
     return create_async_engine(url, pool_size=10, max_overflow=20, pool_pre_ping=True, **kw)
 
 
-def make_sessionmaker(engine: AsyncEngine) -> async_sessionmaker:
-    return async_sessionmaker(engine, expire_on_commit=False)
+def make_sessionmaker(engine: AsyncEngine, on_commit: Callable[[Session], None] | None = None
+                      ) -> async_sessionmaker:
+    """Sessions that keep loaded attributes after commit; ``on_commit`` runs after each commit of these sessions
+    only (a per-factory Session subclass carries the listener)."""
+    if on_commit is None:
+        return async_sessionmaker(engine, expire_on_commit=False)
+    cls = type("TrackedSession", (Session,), {})
+    event.listen(cls, "after_commit", on_commit)
+    return async_sessionmaker(engine, expire_on_commit=False, sync_session_class=cls)
 
 
 def is_sqlite(engine: AsyncEngine) -> bool:

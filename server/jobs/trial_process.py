@@ -75,25 +75,25 @@ class TrialProcess:
             self.process.kill()
 
     async def messages(self) -> AsyncIterator[Message]:
-        """Messages until the child closes its end of the pipe."""
+        """Messages until the child closes its end of the pipe. A thread does the blocking reads: a large
+        message from a low-priority child can take a while to arrive whole, and the event loop must not wait."""
         loop = asyncio.get_running_loop()
         queue: asyncio.Queue[Message | None] = asyncio.Queue()
-        fd = self._conn.fileno()
 
-        def readable() -> None:
+        def reader() -> None:
             try:
-                while self._conn.poll():
-                    queue.put_nowait(self._conn.recv())
+                while True:
+                    msg = self._conn.recv()
+                    loop.call_soon_threadsafe(queue.put_nowait, msg)
             except (EOFError, OSError):
-                loop.remove_reader(fd)
-                queue.put_nowait(None)
+                pass
+            finally:
+                with contextlib.suppress(RuntimeError):  # the loop is gone (shutdown)
+                    loop.call_soon_threadsafe(queue.put_nowait, None)
 
-        loop.add_reader(fd, readable)
-        try:
-            while (msg := await queue.get()) is not None:
-                yield msg
-        finally:
-            loop.remove_reader(fd)
+        threading.Thread(target=reader, daemon=True, name="trial-pipe").start()
+        while (msg := await queue.get()) is not None:
+            yield msg
 
     async def join(self) -> int | None:
         await asyncio.to_thread(self.process.join)

@@ -11,7 +11,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.live_server import start, wait_for
+from server.bench.service_process import start, wait_for
 
 pytestmark = pytest.mark.slow
 

@@ -59,6 +59,7 @@ async def logout(p: Viewer, request: Request, response: Response, s: Db) -> Resp
         await s.execute(update(UserSession).where(UserSession.token_hash == hash_token(cookie))
                         .values(revoked_at=utcnow()))
         await s.commit()
+        services(request).credentials.clear()
     out = Response(status_code=204)
     out.delete_cookie(SESSION_COOKIE, path="/")
     out.delete_cookie(CSRF_COOKIE, path="/")
@@ -84,7 +85,7 @@ async def create_token(body: TokenCreate, p: Viewer, s: Db) -> TokenCreated:
                    expires_at=utcnow() + timedelta(days=body.expires_in_days) if body.expires_in_days else None)
     s.add(tok)
     await s.commit()
-    tok = await s.get(ApiToken, tok.id)
+    await s.refresh(tok, ["user"])
     return _token_out(tok, TokenCreated, token=raw)
 
 
@@ -97,11 +98,12 @@ async def list_tokens(p: Viewer, s: Db) -> list[TokenOut]:
 
 
 @router.delete("/tokens/{token_id}", status_code=204, summary="Revoke an API token")
-async def revoke_token(token_id: IdPath, p: Viewer, s: Db) -> Response:
+async def revoke_token(token_id: IdPath, p: Viewer, request: Request, s: Db) -> Response:
     tok = await s.get(ApiToken, token_id)
     if tok is None or (tok.user_id != p.id and not p.role.allows(p.role.ADMIN)):
         raise HTTPException(404, f"no token {token_id}")
     if tok.revoked_at is None:
         tok.revoked_at = utcnow()
         await s.commit()
+        services(request).credentials.clear()
     return Response(status_code=204)

@@ -36,16 +36,28 @@ async def create_trial(body: TrialCreate, request: Request, p: Operator, s: Db) 
 
 
 @router.get("", response_model=TrialPage, summary="List trials, newest first")
-async def list_trials(p: Viewer, s: Db,
+async def list_trials(request: Request, p: Viewer,
                       status: Annotated[str | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
                       tier: Annotated[int | None, Query(ge=0, le=2)] = None,
                       batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,
                       limit: Annotated[int, Query(ge=1, le=500)] = 50,
-                      offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0) -> TrialPage:
+                      offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0) -> Response:
+    if status is not None and status not in STATUSES:
+        raise HTTPException(422, f"status: unknown status {status!r}; choose from {', '.join(STATUSES)}")
+    svc = services(request)
+
+    async def build() -> bytes:
+        async with svc.sm() as s:
+            return await _trial_page(s, status, tier, batch, limit, offset)
+
+    body = await svc.responses.get_or_build(f"trials?{status}&{tier}&{batch}&{limit}&{offset}", build)
+    return Response(body, media_type="application/json")
+
+
+async def _trial_page(s, status: str | None, tier: int | None, batch: int | None, limit: int, offset: int
+                      ) -> bytes:
     q = select(Trial).join(Job, Trial.job_id == Job.id)
     if status is not None:
-        if status not in STATUSES:
-            raise HTTPException(422, f"status: unknown status {status!r}; choose from {', '.join(STATUSES)}")
         q = q.where(Job.status == JobStatus(status))
     if tier is not None:
         q = q.where(Trial.tier == tier)
@@ -54,7 +66,8 @@ async def list_trials(p: Viewer, s: Db,
     total = await s.scalar(select(func.count()).select_from(q.order_by(None).subquery()))
     rows = (await s.scalars(q.order_by(Trial.id.desc()).limit(limit).offset(offset))).all()
     modes = await modes_for(s, [t.id for t in rows])
-    return TrialPage(items=[trial_out(t, modes[t.id]) for t in rows], total=total or 0, limit=limit, offset=offset)
+    return TrialPage(items=[trial_out(t, modes[t.id]) for t in rows], total=total or 0, limit=limit,
+                     offset=offset).model_dump_json().encode()
 
 
 @router.get("/{trial_id}", response_model=TrialOut)
@@ -172,7 +185,7 @@ async def add_failure(trial_id: IdPath, body: FailureCreate, p: Operator, s: Db)
                         verdict=Verdict(body.verdict) if body.verdict else None)
     s.add(rec)
     await s.commit()
-    rec = await s.get(FailureRecord, rec.id)
+    await s.refresh(rec, ["author"])
     return failure_out(rec)
 
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Request
 from sqlalchemy import func, select
 
-from server.api.deps import Admin, Db, IdPath
+from server.api.deps import Admin, Db, IdPath, services
 from server.api.schemas import UserCreate, UserOut, UserPatch
 from server.db.credentials import hash_password
 from server.db.models import Role, User
@@ -33,7 +33,7 @@ async def list_users(p: Admin, s: Db) -> list[UserOut]:
 
 
 @router.patch("/{user_id}", response_model=UserOut)
-async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, s: Db) -> UserOut:
+async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Request, s: Db) -> UserOut:
     u = await s.get(User, user_id)
     if u is None:
         raise HTTPException(404, f"no user {user_id}")
@@ -51,4 +51,5 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, s: Db) -> UserO
     if body.active is not None:
         u.active = body.active
     await s.commit()
+    services(request).credentials.clear()  # role and access changes apply to open sessions and tokens at once
     return user_out(u)

@@ -1,4 +1,5 @@
-"""A real ``sgtm serve`` process for tests that need uvicorn, streaming, or a kill -9."""
+"""A real ``sgtm serve`` process in a fresh data directory: for the API benchmark and for the tests that need
+uvicorn, streaming, or a kill -9."""
 
 from __future__ import annotations
 
