@@ -4,22 +4,32 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run test bench bench-trials lint clean
+.PHONY: setup run demo test bench bench-api bench-trials lint clean
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml scripts/bootstrap.sh
 	bash scripts/bootstrap.sh
 
+# The main job: the service on the simulator with SQLite in ./data (prints the URL and, on first start, the
+# admin password; SGTM_ADMIN_PASSWORD chooses it).
 run: setup
+	$(BIN)/sgtm serve --data-dir $${SGTM_DATA_DIR:-data}
+
+demo: setup
 	$(BIN)/sgtm demo --out $${SGTM_DEMO_OUT:-runs/demo}
 
 test: setup
+	bash scripts/ensure_postgres.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} -q
 
-bench: setup
+bench: setup bench-api
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
+
+bench-api: setup
+	command -v wrk >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk; }
+	$(BIN)/sgtm bench api
 
 # The paper's protocol (12 trials per tier) for both perception backends: hours on 2 cores (see README).
 bench-trials: setup

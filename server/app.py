@@ -32,6 +32,8 @@ async def ensure_admin(sm, password: str | None, announce=print) -> str | None:
     """Create ``admin`` on first start. Returns the password when it was generated (printed once, never stored)."""
     async with sm() as s:
         if await s.scalar(select(func.count()).select_from(User)):
+            announce("sgtm: accounts exist; to reset the admin password: sgtm db set-password admin "
+                     "[--data-dir DIR | --database-url URL]")
             return None
         generated = password is None
         pw = password or random_password()

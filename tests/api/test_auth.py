@@ -112,7 +112,7 @@ async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp
     async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url,
                                                    run_jobs=False), announce=said.append)):
         pass
-    assert len(said) == 1  # not printed again, never stored in clear
+    assert len(said) == 2 and pw not in said[1] and "set-password" in said[1]  # never printed again
 
 
 async def test_health_needs_no_auth(tmp_path, sqlite_url) -> None:
