@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from server.db.engine import sqlite_url
@@ -38,6 +38,13 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(1_000_000, gt=0)
     login_max_failures: int = Field(5, ge=1)
     login_window_s: float = Field(300.0, gt=0)
+
+    @model_validator(mode="after")
+    def _heartbeat_before_stale(self) -> Settings:
+        if self.heartbeat_s * 2 > self.stale_after_s:
+            raise ValueError(f"heartbeat_s ({self.heartbeat_s:g}) must be at most half of stale_after_s "
+                             f"({self.stale_after_s:g}), or live jobs would be recovered as dead")
+        return self
 
     @property
     def db_url(self) -> str:

@@ -30,6 +30,7 @@ class ResponseCache:
         self.counter, self.max_age_s, self.stale_ok_s, self.max_entries = counter, max_age_s, stale_ok_s, max_entries
         self._d: OrderedDict[str, tuple[int, float, bytes]] = OrderedDict()
         self._building: dict[str, asyncio.Future[bytes]] = {}
+        self._building_version: dict[str, int] = {}
 
     def get(self, key: str) -> bytes | None:
         """The current body (no commit since it was built, within the max age), else None."""
@@ -49,29 +50,37 @@ class ResponseCache:
                 if changed or age > self.max_age_s / 2:
                     self._refresh(key, build)  # refresh ahead, off this request's path
                 return body
-        return await asyncio.shield(self._refresh(key, build))
+        pending = self._building.get(key)
+        if pending is not None and self._building_version.get(key) != self.counter.value:
+            pending = None  # that build started before a commit this request may depend on: build anew
+            self._building.pop(key, None)
+        return await asyncio.shield(pending or self._refresh(key, build))
 
     def _refresh(self, key: str, build: Callable[[], Awaitable[bytes]]) -> asyncio.Future[bytes]:
         pending = self._building.get(key)
         if pending is not None:
             return pending
-        version = self.counter.value
+        version, started = self.counter.value, time.monotonic()
 
         async def run() -> bytes:
             try:
                 body = await build()
-                self._put(key, version, body)
+                self._put(key, version, started, body)
                 return body
             finally:
-                self._building.pop(key, None)
+                if self._building.get(key) is fut:
+                    self._building.pop(key, None)
+                    self._building_version.pop(key, None)
 
         fut = asyncio.ensure_future(run())
         fut.add_done_callback(lambda f: f.cancelled() or f.exception())  # a failed refresh is retried next time
         self._building[key] = fut
+        self._building_version[key] = version
         return fut
 
-    def _put(self, key: str, version: int, body: bytes) -> None:
-        self._d[key] = (version, time.monotonic(), body)
+    def _put(self, key: str, version: int, started: float, body: bytes) -> None:
+        """Stamped with the build's start: the body shows the database as it was then, not when it finished."""
+        self._d[key] = (version, started, body)
         self._d.move_to_end(key)
         while len(self._d) > self.max_entries:
             self._d.popitem(last=False)
@@ -86,6 +95,7 @@ class CredentialCache:
         self.ttl_s, self.max_entries = ttl_s, max_entries
         self._d: dict[str, tuple[float, Any]] = {}
         self._pending: dict[str, asyncio.Future[Any]] = {}
+        self._generation = 0  # bumped by clear(): lookups begun before it must not store their answers
 
     async def resolve(self, key: str, lookup: Callable[[], Awaitable[Any]]) -> Any:
         hit = self._d.get(key)
@@ -101,6 +111,7 @@ class CredentialCache:
         pending = self._pending.get(key)
         if pending is not None:
             return pending
+        generation = self._generation
 
         async def run() -> Any:
             try:
@@ -109,7 +120,10 @@ class CredentialCache:
                 self._d.pop(key, None)  # revoked or expired: the next request asks the database and is refused
                 raise
             finally:
-                self._pending.pop(key, None)
+                if self._pending.get(key) is fut:
+                    self._pending.pop(key, None)
+            if generation != self._generation:
+                return value
             if len(self._d) >= self.max_entries:
                 self._d.clear()
             self._d[key] = (time.monotonic(), value)
@@ -121,4 +135,7 @@ class CredentialCache:
         return fut
 
     def clear(self) -> None:
+        """Forget every answer, and every lookup in flight (it may have read the row before the change)."""
+        self._generation += 1
         self._d.clear()
+        self._pending.clear()

@@ -3,8 +3,10 @@ CSRF-checked for cookie writes), and role requirements."""
 
 from __future__ import annotations
 
+import asyncio
 import hmac
 from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Annotated, Literal
@@ -25,6 +27,15 @@ CSRF_HEADER = "X-CSRF-Token"
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 TOKEN_TOUCH = timedelta(seconds=60)  # last_used_at is refreshed at most this often (no write per request)
 MAX_ID = 2**31 - 1
+
+# scrypt costs ~50 ms and 16 MiB per call: two threads bound how many run at once, whatever the event loop
+_HASHING = ThreadPoolExecutor(max_workers=2, thread_name_prefix="scrypt")
+
+
+async def hashing(fn, *args):
+    """Run a password hash or check on a thread (hashlib.scrypt releases the GIL), never on the event loop."""
+    return await asyncio.get_running_loop().run_in_executor(_HASHING, fn, *args)
+
 
 bearer = HTTPBearer(auto_error=False, description="API token from POST /api/tokens")
 IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]

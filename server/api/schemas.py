@@ -33,6 +33,14 @@ Tier = Annotated[Literal[0, 1, 2], BeforeValidator(_strict_int)]
 class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
 
+    @field_validator("*", mode="after")
+    @classmethod
+    def _no_nul(cls, v: Any) -> Any:
+        # PostgreSQL refuses NUL in text; SQLite would store it: refuse it on both, naming the field
+        if isinstance(v, str) and "\x00" in v:
+            raise ValueError("must not contain NUL characters")
+        return v
+
 
 def _known(value: str | None, options, what: str) -> str | None:
     if value is not None and value not in options:

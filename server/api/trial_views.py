@@ -31,8 +31,11 @@ async def modes_for(s: AsyncSession, trial_ids: Sequence[int]) -> dict[int, list
     if not trial_ids:
         return {}
     by: dict[int, list[FailureRecord]] = defaultdict(list)
-    for r in (await s.scalars(select(FailureRecord).where(FailureRecord.trial_id.in_(trial_ids)))).all():
-        by[r.trial_id].append(r)
+    ids = list(trial_ids)
+    for i in range(0, len(ids), 500):  # bounded IN lists: both databases cap bound parameters
+        chunk = ids[i:i + 500]
+        for r in (await s.scalars(select(FailureRecord).where(FailureRecord.trial_id.in_(chunk)))).all():
+            by[r.trial_id].append(r)
     return {tid: effective_modes(by.get(tid, [])) for tid in trial_ids}
 
 

@@ -69,7 +69,14 @@ class JobRunner:
         await self.recover()
         self._tasks = [asyncio.create_task(self._claim_loop(), name="jobs-claim"),
                        asyncio.create_task(self._watch_loop(), name="jobs-watch")]
+        for t in self._tasks:
+            t.add_done_callback(self._loop_ended)
         self.started = True
+
+    def _loop_ended(self, task: asyncio.Task) -> None:
+        if not self._stopping and not task.cancelled():
+            log.error("runner loop %s ended: %r; the runner is degraded", task.get_name(), task.exception())
+            self.started = False  # /api/health reports it
 
     async def stop(self) -> None:
         """Graceful shutdown: simulated trials are killed and left to crash recovery (requeued on the next start,
@@ -127,7 +134,14 @@ class JobRunner:
                     if job_id is None:
                         break
                     claimed = True
-                    await self._launch(job_id, kind)
+                    try:
+                        await self._launch(job_id, kind)
+                    except Exception as e:
+                        log.exception("could not start job %s", job_id)
+                        self.running.pop(job_id, None)
+                        with contextlib.suppress(Exception):
+                            await store.finish(self.sm, job_id, JobStatus.FAILED, f"could not start: {e}",
+                                               wid=self.worker_id)
             if not claimed:
                 self._wake.clear()
                 with contextlib.suppress(TimeoutError):
@@ -146,7 +160,11 @@ class JobRunner:
                 for job_id in await store.cancel_requested(self.sm, ids):
                     self.cancel_local(job_id)
                 if now - last_beat >= self.settings.heartbeat_s:
-                    await store.heartbeat(self.sm, ids, self.worker_id)
+                    owned = await store.heartbeat(self.sm, ids, self.worker_id)
+                    for job_id in set(ids) - owned:
+                        if job_id in self.running:  # recovered elsewhere: this copy must not go on
+                            log.warning("job %s is no longer ours; stopping it", job_id)
+                            self.cancel_local(job_id)
                     last_beat = now
                 if now - last_recover >= self.settings.stale_after_s:
                     await self.recover()
@@ -178,12 +196,12 @@ class JobRunner:
     async def _guard(self, r: _Running, coro) -> None:
         try:
             status, error = await coro
-            await store.finish(self.sm, r.job_id, status, error)
+            await store.finish(self.sm, r.job_id, status, error, wid=self.worker_id)
         except asyncio.CancelledError:
             raise
         except Exception as e:
             log.exception("job %s failed", r.job_id)
-            await store.finish(self.sm, r.job_id, JobStatus.FAILED, f"{type(e).__name__}: {e}")
+            await store.finish(self.sm, r.job_id, JobStatus.FAILED, f"{type(e).__name__}: {e}", wid=self.worker_id)
         finally:
             self.running.pop(r.job_id, None)
             self.bus.publish(r.trial_id)
@@ -214,6 +232,10 @@ class JobRunner:
             raise
         finally:
             canceller.cancel()
+            if proc.process.is_alive():  # the ingest failed: never leave a simulation running unwatched
+                proc.kill()
+                with contextlib.suppress(Exception):
+                    await proc.join()
         return self._final(ingest, r, error, code)
 
     def _final(self, ingest: TrialIngest, r: _Running, error: str | None, code: int | None
@@ -249,7 +271,8 @@ class JobRunner:
                             cable_radius_m=session.cable_radius_m)
         except asyncio.CancelledError:
             await asyncio.shield(session.robot.stop())
-            await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial")
+            await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial",
+                               wid=self.worker_id)
             raise
         finally:
             recorder.close()

@@ -53,19 +53,30 @@ async def claim(sm: async_sessionmaker, kind: JobKind, wid: str) -> int | None:
         return (await s.execute(stmt)).scalar_one_or_none()
 
 
-async def heartbeat(sm: async_sessionmaker, ids: list[int], wid: str) -> None:
+async def heartbeat(sm: async_sessionmaker, ids: list[int], wid: str) -> set[int]:
+    """Refresh this worker's running jobs; returns the ids it still owns (a job missing from the answer was
+    recovered by someone else and must be stopped here)."""
     if not ids:
-        return
+        return set()
     async with sm() as s, s.begin():
-        await s.execute(update(Job).where(Job.id.in_(ids), Job.worker_id == wid, Job.status == JobStatus.RUNNING)
-                        .values(heartbeat_at=utcnow()).execution_options(synchronize_session=False))
+        res = await s.execute(update(Job).where(Job.id.in_(ids), Job.worker_id == wid,
+                                                Job.status == JobStatus.RUNNING)
+                              .values(heartbeat_at=utcnow()).returning(Job.id)
+                              .execution_options(synchronize_session=False))
+        return {r[0] for r in res}
 
 
-async def finish(sm: async_sessionmaker, job_id: int, status: JobStatus, error: str | None = None) -> None:
+async def finish(sm: async_sessionmaker, job_id: int, status: JobStatus, error: str | None = None, *,
+                 wid: str | None = None) -> bool:
+    """End a running job. With ``wid``, only while that worker still owns it (a job recovered and reclaimed
+    elsewhere keeps its new owner's status). Returns whether the row changed."""
     async with sm() as s, s.begin():
-        await s.execute(update(Job).where(Job.id == job_id)
-                        .values(status=status, error=error, finished_at=utcnow(), cancel_requested=False)
-                        .execution_options(synchronize_session=False))
+        q = update(Job).where(Job.id == job_id, Job.status == JobStatus.RUNNING)
+        if wid is not None:
+            q = q.where(Job.worker_id == wid)
+        res = await s.execute(q.values(status=status, error=error, finished_at=utcnow(), cancel_requested=False)
+                              .execution_options(synchronize_session=False))
+        return res.rowcount == 1
 
 
 async def cancel_requested(sm: async_sessionmaker, ids: list[int]) -> set[int]:
@@ -112,18 +123,27 @@ async def recover(sm: async_sessionmaker, *, stale_after_s: float, sim_policy: s
             stale = job.heartbeat_at is None or job.heartbeat_at < cutoff
             if not (stale or _local_worker_dead(job.worker_id)):
                 continue
-            requeue = (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue"
+            requeue = (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue" and not job.cancel_requested
                        and job.attempt < min(job.max_attempts, sim_max_attempts))
             new = JobStatus.QUEUED if requeue else JobStatus.INTERRUPTED
             values: dict = {"status": new, "cancel_requested": False}
             if requeue:
                 values.update(worker_id=None, heartbeat_at=None)
+            elif job.cancel_requested:  # the operator's cancel stands: it was never to run again
+                new = JobStatus.CANCELLED
+                values.update(status=new, finished_at=utcnow(),
+                              error=f"cancelled; worker {job.worker_id} stopped before reaching a safe point")
             else:
                 values.update(finished_at=utcnow(),
                               error=f"interrupted: worker {job.worker_id} stopped while the job ran"
                                     + ("; reset the cable and the robot, then relaunch"
                                        if job.kind == JobKind.ROBOT_TRIAL else ""))
-            res = await s.execute(update(Job).where(Job.id == job.id, Job.status == JobStatus.RUNNING)
+            # only if nothing changed since the read: a heartbeat in between means the worker is alive
+            same = [Job.id == job.id, Job.status == JobStatus.RUNNING, Job.attempt == job.attempt,
+                    Job.worker_id == job.worker_id if job.worker_id is not None else Job.worker_id.is_(None),
+                    Job.heartbeat_at == job.heartbeat_at if job.heartbeat_at is not None
+                    else Job.heartbeat_at.is_(None)]
+            res = await s.execute(update(Job).where(*same)
                                   .values(**values).execution_options(synchronize_session=False))
             if res.rowcount == 1:
                 out.append(Recovered(job.id, job.kind, new, job.worker_id, job.attempt))

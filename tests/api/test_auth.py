@@ -122,3 +122,42 @@ async def test_health_needs_no_auth(tmp_path, sqlite_url) -> None:
         body = r.json()
         assert body["database"]["ok"] and body["runner"]["enabled"] is False
         assert (await c.get("/api/me")).status_code == 401
+
+
+async def test_a_down_scoped_token_cannot_mint_a_stronger_one(api: Api) -> None:
+    c = api.client
+    r = await c.post("/api/tokens", json={"name": "script", "role": "viewer"}, headers=api.auth("admin"))
+    weak = {"Authorization": f"Bearer {r.json()['token']}"}
+    assert (await c.post("/api/tokens", json={"name": "x", "role": "admin"}, headers=weak)).status_code == 403
+    child = await c.post("/api/tokens", json={"name": "child"}, headers=weak)  # no role: the token's, not admin
+    assert child.status_code == 201 and child.json()["role"] == "viewer"
+    ch = {"Authorization": f"Bearer {child.json()['token']}"}
+    assert (await c.get("/api/users", headers=ch)).status_code == 403
+
+
+async def test_parallel_guesses_do_not_pass_the_throttle(sqlite_api: Api) -> None:
+    import asyncio
+
+    c = httpx.AsyncClient(transport=sqlite_api.client._transport, base_url="http://testserver")
+    rs = await asyncio.gather(*(c.post("/api/auth/login", json={"username": "admin", "password": f"guess{i}"})
+                                for i in range(12)))
+    codes = sorted(r.status_code for r in rs)
+    assert codes.count(401) == 5 and codes.count(429) == 7
+    await c.aclose()
+
+
+async def test_a_new_password_ends_open_sessions(api: Api) -> None:
+    c2, _csrf = await api.session("viewer", "viewer-password")
+    assert (await c2.get("/api/me")).status_code == 200
+    r = await api.client.patch(f"/api/users/{api.user_ids['viewer']}", json={"password": "brand-new-password"},
+                               headers=api.auth("admin"))
+    assert r.status_code == 200
+    assert (await c2.get("/api/me")).status_code == 401
+    await c2.aclose()
+    assert (await api.client.get("/api/me", headers=api.auth("viewer"))).status_code == 200  # tokens stay
+
+
+async def test_duplicate_username_is_409(sqlite_api: Api) -> None:
+    r = await sqlite_api.client.post("/api/users", json={"username": "viewer", "password": "password123"},
+                                     headers=sqlite_api.auth("admin"))
+    assert r.status_code == 409

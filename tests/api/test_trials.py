@@ -20,18 +20,21 @@ def _result(tier: int, untangled: bool, modes: list[str]) -> dict:
 
 async def _finish(api: Api, trial_id: int, result: dict) -> None:
     """End a queued trial as the runner would: ingest its final event, then mark the job succeeded."""
-    from sqlalchemy import select
+    from sqlalchemy import select, update
 
-    from server.db.models import JobStatus, Trial
+    from server.db.models import Job, JobStatus, Trial
     from server.jobs import store
 
     svc = api.app.state.services
+    async with svc.sm() as s:  # claimed by a worker "test", as the runner would
+        job_id = await s.scalar(select(Trial.job_id).where(Trial.id == trial_id))
+        await s.execute(update(Job).where(Job.id == job_id).values(status=JobStatus.RUNNING, worker_id="test",
+                                                                   attempt=1))
+        await s.commit()
     ing = TrialIngest(svc.sm, svc.bus, svc.settings.data_dir, trial_id, 1)
     await ing.event({"type": "trial_started", "seq": 0, "t": 0.0, "config": {}, "cap_s": 900})
     await ing.event({"type": "trial_finished", "seq": 1, "t": 80.0, "reason": result["reason"], "result": result})
-    async with svc.sm() as s:
-        job_id = await s.scalar(select(Trial.job_id).where(Trial.id == trial_id))
-    await store.finish(svc.sm, job_id, JobStatus.SUCCEEDED)
+    assert await store.finish(svc.sm, job_id, JobStatus.SUCCEEDED, wid="test")
 
 
 async def test_launch_list_filter_and_cancel_queued(api: Api) -> None:

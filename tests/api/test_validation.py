@@ -73,3 +73,35 @@ async def test_robot_trial_on_a_simulator_only_service_is_409(sqlite_api: Api) -
     r = await sqlite_api.client.post("/api/trials", json={"tier": 1, "backend": "robot"},
                                      headers=sqlite_api.auth("operator"))
     assert r.status_code == 409 and "--backend robot" in r.json()["detail"]
+
+
+async def test_event_cursor_and_text_edge_cases(api: Api) -> None:
+    c, h = api.client, api.auth("operator")
+    tid = (await c.post("/api/trials", json={"tier": 0}, headers=h)).json()["id"]
+    for bad in ("1" * 5000, "\u00b2".encode(), "-3", "4294967296"):  # the second: superscript two, as UTF-8
+        r = await c.get(f"/api/trials/{tid}/events", headers={**h, "Last-Event-ID": bad})
+        assert r.status_code == 422, bad[:10]
+    assert (await c.get(f"/api/trials/{tid}/events?after=3000000000", headers=h)).status_code == 422
+    assert (await c.get(f"/api/trials/{tid}/events?type=x%00y", headers=h)).status_code == 422
+    r = await c.post(f"/api/trials/{tid}/failures", json={"mode": "A", "note": "bad\u0000note"}, headers=h)
+    assert r.status_code == 422 and "note" in r.json()["detail"]
+    r = await c.post("/api/auth/login", json={"username": "ad\u0000min", "password": "x"})
+    assert r.status_code == 422 and "username" in r.json()["detail"]
+
+
+async def test_chunked_bodies_over_the_limit_are_413(sqlite_api: Api) -> None:
+    async def chunks():
+        for _ in range(40):
+            yield b"x" * 50_000
+
+    r = await sqlite_api.client.post("/api/trials", content=chunks(),
+                                     headers={**sqlite_api.auth("operator"), "Content-Type": "application/json"})
+    assert r.status_code == 413
+
+    async def small():
+        yield b'{"tier": 0, '
+        yield b'"seed": 1}'
+
+    r = await sqlite_api.client.post("/api/trials", content=small(),
+                                     headers={**sqlite_api.auth("operator"), "Content-Type": "application/json"})
+    assert r.status_code == 201, r.text

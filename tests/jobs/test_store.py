@@ -97,3 +97,41 @@ def test_recovery_rules_by_kind(db_url: str, policy: str) -> None:
     assert out[2][0] == (JobStatus.QUEUED if policy == "requeue" else JobStatus.INTERRUPTED)
     assert out[3][0] == JobStatus.INTERRUPTED
     assert out[4][0] == JobStatus.RUNNING
+
+
+def test_recovery_keeps_an_operators_cancel_and_finish_respects_the_owner(db_url: str) -> None:
+    async def go() -> None:
+        engine, sm = await _setup(db_url)
+        try:
+            async with sm() as s:
+                s.add(Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
+                          heartbeat_at=utcnow(), cancel_requested=True))
+                s.add(Job(kind=JobKind.SIM_TRIAL))
+                await s.commit()
+            rec = await store.recover(sm, stale_after_s=30, sim_policy="requeue", sim_max_attempts=3)
+            assert [(r.job_id, r.status) for r in rec] == [(1, JobStatus.CANCELLED)]
+            # job 2 claimed by worker a, then (say) recovered and reclaimed by b: a's late finish changes nothing
+            assert await store.claim(sm, JobKind.SIM_TRIAL, "a") == 2
+            assert await store.heartbeat(sm, [2], "a") == {2}
+            async with sm() as s:
+                j = await s.get(Job, 2)
+                j.worker_id = "b"
+                await s.commit()
+            assert await store.heartbeat(sm, [2], "a") == set()  # a learns it no longer owns the job
+            assert not await store.finish(sm, 2, JobStatus.SUCCEEDED, wid="a")
+            assert await store.finish(sm, 2, JobStatus.FAILED, "b's answer", wid="b")
+            async with sm() as s:
+                assert (await s.get(Job, 2)).status == JobStatus.FAILED
+        finally:
+            await engine.dispose()
+
+    asyncio.run(go())
+
+
+def test_heartbeat_must_be_well_inside_the_staleness_limit() -> None:
+    from pydantic import ValidationError
+
+    from server.config import Settings
+
+    with pytest.raises(ValidationError, match="heartbeat_s"):
+        Settings(heartbeat_s=20, stale_after_s=30)

@@ -8,7 +8,7 @@ from datetime import timedelta
 from fastapi import APIRouter, HTTPException, Request, Response
 from sqlalchemy import select, update
 
-from server.api.deps import CSRF_COOKIE, SESSION_COOKIE, Db, IdPath, Viewer, services
+from server.api.deps import CSRF_COOKIE, SESSION_COOKIE, Db, IdPath, Viewer, hashing, services
 from server.api.schemas import Login, MeOut, TokenCreate, TokenCreated, TokenOut
 from server.db.base import utcnow
 from server.db.credentials import hash_token, new_token, verify_password
@@ -29,16 +29,15 @@ def _me(user: User, via: str, csrf: str | None = None) -> MeOut:
 async def login(body: Login, request: Request, response: Response, s: Db) -> MeOut:
     svc = services(request)
     client = request.client.host if request.client else "?"
-    wait = svc.throttle.retry_after(body.username, client)
+    wait = svc.throttle.begin(body.username, client)
     if wait > 0:
         raise HTTPException(429, f"too many failed logins; try again in {int(wait) + 1} s",
                             headers={"Retry-After": str(int(wait) + 1)})
     user = await s.scalar(select(User).where(User.username == body.username))
-    ok = verify_password(body.password, user.password_hash if user else _DUMMY_HASH)
+    ok = await hashing(verify_password, body.password, user.password_hash if user else _DUMMY_HASH)
     if user is None or not ok or not user.active:
-        svc.throttle.failed(body.username, client)
         raise HTTPException(401, "wrong username or password")
-    svc.throttle.succeeded(body.username)
+    svc.throttle.succeeded(body.username, client)
     token, csrf = secrets.token_urlsafe(32), secrets.token_urlsafe(24)
     ttl = timedelta(hours=svc.settings.session_ttl_h)
     s.add(UserSession(user_id=user.id, token_hash=hash_token(token), csrf_hash=hash_token(csrf),
@@ -78,10 +77,12 @@ def _token_out(t: ApiToken, cls=TokenOut, **extra) -> TokenOut:
 
 @router.post("/tokens", response_model=TokenCreated, status_code=201, summary="Create an API token (shown once)")
 async def create_token(body: TokenCreate, p: Viewer, s: Db) -> TokenCreated:
-    if body.role is not None and not p.user.role.allows(body.role):
-        raise HTTPException(403, f"a token cannot have more than your role ({p.user.role.value})")
+    # p.role, not the account's: a down-scoped token must not mint a stronger one
+    if body.role is not None and not p.role.allows(body.role):
+        raise HTTPException(403, f"a token cannot have more than your role ({p.role.value})")
+    role = body.role if body.role is not None else (p.role if p.via == "token" else None)
     raw = new_token()
-    tok = ApiToken(user_id=p.id, name=body.name, prefix=raw[:12], token_hash=hash_token(raw), role=body.role,
+    tok = ApiToken(user_id=p.id, name=body.name, prefix=raw[:12], token_hash=hash_token(raw), role=role,
                    expires_at=utcnow() + timedelta(days=body.expires_in_days) if body.expires_in_days else None)
     s.add(tok)
     await s.commit()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from collections.abc import AsyncIterator
 from typing import Annotated
 
@@ -12,7 +13,7 @@ from fastapi.responses import StreamingResponse
 from fastapi.sse import format_sse_event
 from sqlalchemy import func, select
 
-from server.api.deps import Db, IdPath, Operator, Viewer, services
+from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
 from server.api.schemas import MAX_INT, EventOut, FailureCreate, FailureOut, TrialCreate, TrialOut, TrialPage
 from server.api.trial_views import failure_out, get_trial, modes_for, new_trial, trial_out
 from server.db.models import FailureRecord, FailureSource, Job, JobStatus, Role, Trial, TrialEvent, Verdict
@@ -21,6 +22,7 @@ from server.jobs import store
 router = APIRouter(prefix="/trials", tags=["trials"])
 STATUSES = tuple(s.value for s in JobStatus)
 SSE_KEEPALIVE_S = 15.0
+SSE_REAUTH_S = 5.0
 
 
 @router.post("", response_model=TrialOut, status_code=201, summary="Queue a trial")
@@ -105,43 +107,52 @@ def _sse(e: TrialEvent) -> bytes:
 @router.get("/{trial_id}/events", response_model=list[EventOut],
             summary="The trial's events: JSON, or server-sent events with Accept: text/event-stream",
             responses={200: {"content": {"text/event-stream": {}}}})
-async def trial_events(trial_id: IdPath, request: Request, p: Viewer, s: Db,
-                       after: Annotated[int, Query(ge=0, le=2**62, description="only events with id > after")] = 0,
-                       type: Annotated[str | None, Query(max_length=32)] = None,
+async def trial_events(trial_id: IdPath, request: Request, p: Viewer,
+                       after: Annotated[int, Query(ge=0, le=MAX_INT, description="only events with id > after")] = 0,
+                       type: Annotated[str | None, Query(pattern=r"^[a-z_]{1,32}$")] = None,
                        limit: Annotated[int, Query(ge=1, le=10000)] = 1000,
                        last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None):
-    await get_trial(s, trial_id)
+    # No request-scoped session here: a stream lives as long as the trial and must not hold a connection.
+    svc = services(request)
     if last_event_id is not None:
-        if not last_event_id.strip().isdigit() or int(last_event_id) > 2**62:
+        if not re.fullmatch(r"[0-9]{1,10}", last_event_id.strip()) or int(last_event_id) > MAX_INT:
             raise HTTPException(422, "Last-Event-ID: must be the id of an earlier event (a non-negative integer)")
         after = max(after, int(last_event_id))
-    if "text/event-stream" in request.headers.get("accept", ""):
-        return StreamingResponse(_stream(request, trial_id, after, type), media_type="text/event-stream",
-                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
-    q = select(TrialEvent).where(TrialEvent.trial_id == trial_id, TrialEvent.id > after)
-    if type is not None:
-        q = q.where(TrialEvent.type == type)
-    rows = (await s.scalars(q.order_by(TrialEvent.id).limit(limit))).all()
-    return [_event_out(e) for e in rows]
+    async with svc.sm() as s:
+        await get_trial(s, trial_id)
+        if "text/event-stream" not in request.headers.get("accept", ""):
+            q = select(TrialEvent).where(TrialEvent.trial_id == trial_id, TrialEvent.id > after)
+            if type is not None:
+                q = q.where(TrialEvent.type == type)
+            rows = (await s.scalars(q.order_by(TrialEvent.id).limit(limit))).all()
+            return [_event_out(e) for e in rows]
+    return StreamingResponse(_stream(request, trial_id, after, type), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
 
 
 async def _stream(request: Request, trial_id: int, after: int, type_: str | None) -> AsyncIterator[bytes]:
     """Events past ``after`` as they are committed; ends with an ``end`` event once the trial is finished and
-    everything has been sent. Each event's id is its row id, so a reconnect resumes with Last-Event-ID."""
+    everything has been sent. Each event's id is its row id, so a reconnect resumes with Last-Event-ID. The
+    caller's credentials are checked again every few seconds: a revoked token ends the stream."""
     svc = services(request)
     loop = asyncio.get_running_loop()
-    last_sent = loop.time()
+    last_sent = last_auth = loop.time()
     yield format_sse_event(retry=2000, comment="sgtm trial events")
     while True:
+        if loop.time() - last_auth > SSE_REAUTH_S:
+            try:
+                await principal(request, await bearer(request))
+            except HTTPException:
+                yield format_sse_event(event="end", data_str=json.dumps({"status": None, "reason": "unauthorized"}))
+                return
+            last_auth = loop.time()
         async with svc.sm() as s:
+            # the status first: if it says finished, every event was committed before it
+            status = await s.scalar(select(Job.status).join(Trial, Trial.job_id == Job.id).where(Trial.id == trial_id))
             q = select(TrialEvent).where(TrialEvent.trial_id == trial_id, TrialEvent.id > after)
             if type_ is not None:
                 q = q.where(TrialEvent.type == type_)
             rows = (await s.scalars(q.order_by(TrialEvent.id).limit(500))).all()
-            status = None
-            if not rows:
-                status = await s.scalar(select(Job.status).join(Trial, Trial.job_id == Job.id)
-                                        .where(Trial.id == trial_id))
         for e in rows:
             yield _sse(e)
             after = e.id

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Request
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
+from sqlalchemy.exc import IntegrityError
 
-from server.api.deps import Admin, Db, IdPath, services
+from server.api.deps import Admin, Db, IdPath, hashing, services
 from server.api.schemas import UserCreate, UserOut, UserPatch
+from server.db.base import utcnow
 from server.db.credentials import hash_password
-from server.db.models import Role, User
+from server.db.models import Role, User, UserSession
 
 router = APIRouter(prefix="/users", tags=["users"])
 
@@ -21,9 +23,13 @@ def user_out(u: User) -> UserOut:
 async def create_user(body: UserCreate, p: Admin, s: Db) -> UserOut:
     if await s.scalar(select(User.id).where(User.username == body.username)) is not None:
         raise HTTPException(409, f"username {body.username!r} is taken")
-    u = User(username=body.username, password_hash=hash_password(body.password), role=body.role, active=True)
+    u = User(username=body.username, password_hash=await hashing(hash_password, body.password), role=body.role,
+             active=True)
     s.add(u)
-    await s.commit()
+    try:
+        await s.commit()
+    except IntegrityError:  # a concurrent request took the name between the check and the insert
+        raise HTTPException(409, f"username {body.username!r} is taken") from None
     return user_out(u)
 
 
@@ -45,7 +51,10 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
         if admins <= 1:
             raise HTTPException(409, "this is the last active admin; make another admin first")
     if body.password is not None:
-        u.password_hash = hash_password(body.password)
+        u.password_hash = await hashing(hash_password, body.password)
+        # a new password ends the user's browser sessions (API tokens are separate credentials and stay)
+        await s.execute(update(UserSession).where(UserSession.user_id == u.id, UserSession.revoked_at.is_(None))
+                        .values(revoked_at=utcnow()))
     if body.role is not None:
         u.role = body.role
     if body.active is not None:
