@@ -155,7 +155,8 @@ def add_service_commands(sub, bench) -> None:
     ba.add_argument("--duration", type=float, default=20.0, help="seconds of load")
     ba.add_argument("--sim-trials", type=int, default=2, help="simulated trials running during the load")
     ba.add_argument("--listed", type=int, default=50, help="trials in the database (the page the clients read)")
-    ba.add_argument("--database-url", help="PostgreSQL instead of a fresh SQLite")
+    ba.add_argument("--database-url", help="a PostgreSQL server to use instead of SQLite (the bench works in a "
+                                          "scratch database beside the one named, and drops it)")
     ba.add_argument("--client", choices=("auto", "wrk", "httpx"), default="auto",
                     help="load generator: wrk when installed (make bench installs it), else Python httpx")
     ba.add_argument("--json", action="store_true")
