@@ -21,7 +21,7 @@ demo: setup
 
 test: setup
 	bash scripts/ensure_postgres.sh
-	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} -q
+	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q
 
 bench: setup bench-api
 	$(BIN)/sgtm bench sim

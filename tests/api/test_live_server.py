@@ -47,7 +47,7 @@ def _sse(client: httpx.Client, url: str, headers: dict, stop_after: int | None =
 def test_trial_streams_resumes_and_serves_frames(server: LiveServer) -> None:
     h = server.token()
     c = httpx.Client(base_url=server.url, timeout=30)
-    t = c.post("/api/trials", json={"tier": 1, "seed": 3, "time_cap_s": 15}, headers=h).json()
+    t = c.post("/api/trials", json={"tier": 1, "seed": 3, "time_cap_s": 8}, headers=h).json()
     url = f"/api/trials/{t['id']}/events"
     first = _sse(c, url, h, stop_after=4)
     assert [e["event"] for e in first[:2]] == ["trial_started", "ground_truth"]
@@ -60,7 +60,7 @@ def test_trial_streams_resumes_and_serves_frames(server: LiveServer) -> None:
 
     trial = c.get(f"/api/trials/{t['id']}", headers=h).json()
     assert trial["status"] == "succeeded" and trial["result"]["tier"] == 1 and trial["actions"] >= 1
-    assert trial["clock_s"] >= 15
+    assert trial["clock_s"] >= 8
     frames = c.get(f"/api/trials/{t['id']}/frames", headers=h).json()
     assert frames and frames[0]["n"] == 0
     gray = cv2.imdecode(np.frombuffer(c.get(frames[0]["urls"]["gray"], headers=h).content, np.uint8),

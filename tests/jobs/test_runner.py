@@ -40,24 +40,49 @@ async def _wait_all_finished(api, ids: list[int], timeout_s: float, sample) -> l
 
 async def test_robot_trials_run_one_at_a_time(tmp_path, sqlite_url) -> None:
     robot = SimulatedRobot()
-    async with running_app(tmp_path / "data", sqlite_url, backend="robot", workers=1, robot=robot,
+    async with running_app(tmp_path / "data", sqlite_url, backend="robot", workers=2, robot=robot,
                            heartbeat_s=0.5) as (app, client):
         api = await make_api(app, client)
         op = api.auth("operator")
-        ids = [(await client.post("/api/trials", json={"tier": 0, "seed": s, "time_cap_s": 5, "backend": "robot"},
-                                  headers=op)).json()["id"] for s in (0, 1)]
+        a, b = [(await client.post("/api/trials", json={"tier": 0, "seed": s, "time_cap_s": 600,
+                                                         "backend": "robot"}, headers=op)).json()["id"]
+                for s in (0, 1)]
+        sim = (await client.post("/api/trials", json={"tier": 0, "seed": 2, "time_cap_s": 600, "backend": "sim"},
+                                  headers=op)
+               ).json()["id"]
         runner = app.state.services.runner
         most = {"robot": 0}
 
         def sample() -> None:
-            n = sum(r.kind.value == "robot_trial" for r in runner.running.values())
-            most["robot"] = max(most["robot"], n)
+            most["robot"] = max(most["robot"], sum(r.kind.value == "robot_trial" for r in runner.running.values()))
 
-        rows = await _wait_all_finished(api, ids, 240, sample)
-        assert [r["status"] for r in rows] == ["succeeded", "succeeded"], rows
+        async def status(i: int) -> str:
+            return (await client.get(f"/api/trials/{i}", headers=op)).json()["status"]
+
+        async def until(cond, what: str, timeout_s: float = 120) -> None:
+            loop = asyncio.get_running_loop()
+            end = loop.time() + timeout_s
+            while not await cond():
+                sample()
+                assert loop.time() < end, what
+                await asyncio.sleep(0.2)
+
+        async def acting(i: int) -> bool:
+            ev = (await client.get(f"/api/trials/{i}/events?type=action_started", headers=op)).json()
+            return bool(ev)
+
+        await until(lambda: acting(a), "the first robot trial to act")
+        await until(lambda: acting(sim), "the simulated trial to run beside it")
+        assert await status(b) == "queued"  # the robot is busy: the second robot trial waits
+        await client.post(f"/api/trials/{a}/cancel", headers=op)
+        await until(lambda: acting(b), "the second robot trial to start once the first stopped")
+        assert await status(a) == "cancelled"
+        for i in (b, sim):
+            await client.post(f"/api/trials/{i}/cancel", headers=op)
+        rows = await _wait_all_finished(api, [a, b, sim], 120, sample)
+        assert [r["status"] for r in rows] == ["cancelled"] * 3, rows
         assert most["robot"] == 1 and robot.opened == 2
-        assert all(r["backend"] == "robot" and r["result"]["reason"] == "time_cap" for r in rows)
-        frames = (await client.get(f"/api/trials/{ids[0]}/frames", headers=op)).json()
+        frames = (await client.get(f"/api/trials/{a}/frames", headers=op)).json()
         assert frames  # recorded to disk and referenced like a simulated trial's
 
 
