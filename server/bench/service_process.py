@@ -3,6 +3,7 @@ uvicorn, streaming, or a kill -9."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -73,11 +74,9 @@ def start(data_dir: Path, *, database_url: str | None = None, workers: int = 2, 
     while time.monotonic() < deadline:
         if proc.poll() is not None:
             raise RuntimeError(f"sgtm serve exited with {proc.returncode}:\n{log.read_text()}")
-        try:
+        with contextlib.suppress(httpx.HTTPError):  # not listening yet
             if httpx.get(f"{url}/api/health", timeout=2).status_code == 200:
                 return LiveServer(proc, url, log)
-        except httpx.HTTPError:
-            pass
         time.sleep(0.2)
     proc.kill()
     raise RuntimeError(f"sgtm serve did not answer within {timeout_s} s:\n{log.read_text()}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections import defaultdict
 
 
@@ -19,10 +20,9 @@ class EventBus:
         ev = asyncio.Event()
         self._waiters[trial_id].add(ev)
         try:
-            async with asyncio.timeout(timeout):
-                await ev.wait()
-        except TimeoutError:
-            pass
+            with contextlib.suppress(TimeoutError):  # the timeout is the poll for other processes' writes
+                async with asyncio.timeout(timeout):
+                    await ev.wait()
         finally:
             self._waiters[trial_id].discard(ev)
             if not self._waiters[trial_id]:

@@ -82,11 +82,10 @@ class TrialProcess:
 
         def reader() -> None:
             try:
-                while True:
-                    msg = self._conn.recv()
-                    loop.call_soon_threadsafe(queue.put_nowait, msg)
-            except (EOFError, OSError):
-                pass
+                with contextlib.suppress(EOFError, OSError):  # the child closed its end: no more messages
+                    while True:
+                        msg = self._conn.recv()
+                        loop.call_soon_threadsafe(queue.put_nowait, msg)
             finally:
                 with contextlib.suppress(RuntimeError):  # the loop is gone (shutdown)
                     loop.call_soon_threadsafe(queue.put_nowait, None)

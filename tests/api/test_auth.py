@@ -111,7 +111,7 @@ async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp
             assert (await c.post("/api/auth/login", json={"username": "admin", "password": pw})).status_code == 200
     async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url,
                                                    run_jobs=False), announce=said.append)):
-        pass
+        assert len(said) == 2  # the second start announces the reset command, not a password
     assert len(said) == 2 and pw not in said[1] and "set-password" in said[1]  # never printed again
 
 
