@@ -6,6 +6,7 @@ WORKDIR /app
 COPY pyproject.toml README.md alembic.ini ./
 COPY server ./server
 COPY migrations ./migrations
+COPY dashboard ./dashboard
 RUN pip install --no-cache-dir -e .
 ENV SGTM_DATA_DIR=/data
 VOLUME /data

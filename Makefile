@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run demo test bench bench-api bench-trials lint clean
+.PHONY: setup run demo test bench bench-api bench-dashboard bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -21,15 +21,20 @@ demo: setup
 
 test: setup
 	bash scripts/ensure_postgres.sh
+	bash scripts/ensure_chromium.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q
 
-bench: setup bench-api
+bench: setup bench-api bench-dashboard
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
 
 bench-api: setup
 	command -v wrk >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk; }
 	$(BIN)/sgtm bench api
+
+bench-dashboard: setup
+	bash scripts/ensure_chromium.sh
+	$(BIN)/sgtm bench dashboard
 
 # The paper's protocol (12 trials per tier) for both perception backends: hours on 2 cores (see README).
 bench-trials: setup

@@ -1,19 +1,21 @@
 """The FastAPI app factory: migrations and the first admin on start, the job runner in the lifespan, the API
-routers under /api with OpenAPI at /api/docs."""
+routers under /api with OpenAPI at /api/docs, the dashboard pages and the 3-D view's relay."""
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy import func, select
 
 from server.api import errors
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
-from server.api.routes import auth, batches, frames, health, metrics, trials, users
+from server.api.routes import auth, batches, frames, health, metrics, pages, trials, users, viewer
 from server.api.state import Services
 from server.api.throttle import LoginThrottle
 from server.config import Settings
@@ -24,6 +26,7 @@ from server.db.models import Role, User
 from server.jobs.bus import EventBus
 from server.jobs.robot_backend import RobotBackend
 from server.jobs.runner import JobRunner
+from server.viz.live import VizHub
 
 log = logging.getLogger("sgtm")
 
@@ -59,10 +62,11 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         sm = make_sessionmaker(engine, on_commit=commits.bump)
         await ensure_admin(sm, settings.admin_password, announce)
         bus = EventBus()
-        runner = JobRunner(sm, settings, bus, robot) if settings.run_jobs else None
+        viz = VizHub() if settings.viewer and settings.run_jobs else None
+        runner = JobRunner(sm, settings, bus, robot, viz) if settings.run_jobs else None
         app.state.services = Services(settings, engine, sm, bus, runner,
                                       LoginThrottle(settings.login_max_failures, settings.login_window_s),
-                                      commits, ResponseCache(commits), CredentialCache())
+                                      commits, ResponseCache(commits), CredentialCache(), viz)
         if runner is not None:
             await runner.start()
         gc.freeze()  # the startup objects (models, routes, schemas) never need collecting: shorter GC pauses
@@ -71,6 +75,8 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         finally:
             if runner is not None:
                 await runner.stop()
+            if viz is not None:
+                await asyncio.to_thread(viz.close_all)
             await engine.dispose()
 
     app = FastAPI(title="SGTM cable untangling", version="0.1.0", lifespan=lifespan, docs_url="/api/docs",
@@ -79,7 +85,11 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
                               "simulator or an attached YuMi + PhoXi.")
     errors.install(app)
     for r in (auth.router, users.router, trials.router, frames.router, metrics.router, batches.router,
-              health.router):
+              viewer.router, health.router):
         app.include_router(r, prefix="/api")
+    app.include_router(pages.router)
+    app.include_router(viewer.pages)
+    # the dashboard's own CSS and vendored scripts: no data, needed by the login page itself
+    app.mount("/static", StaticFiles(directory=pages.DASHBOARD / "static"), name="static")
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
     return app

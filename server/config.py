@@ -30,6 +30,7 @@ class Settings(BaseSettings):
     cancel_grace_s: float = Field(60.0, gt=0)  # wall time a cancelled trial gets to reach a safe point
     batch_priority: int = 10  # batch trials queue behind single launches (lower runs first)
     run_jobs: bool = True  # False: a web-only process (``sgtm worker`` would run the jobs)
+    viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
 
     # Accounts and HTTP
     admin_password: str | None = None  # SGTM_ADMIN_PASSWORD; otherwise random, printed once on first start

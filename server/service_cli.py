@@ -1,4 +1,5 @@
-"""``sgtm serve``, ``sgtm db upgrade|set-password`` and ``sgtm bench api``: the service's command line."""
+"""``sgtm serve``, ``sgtm db upgrade|set-password`` and ``sgtm bench api|dashboard``: the service's command
+line."""
 
 from __future__ import annotations
 
@@ -123,6 +124,16 @@ def _bench_api(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_dashboard(args: argparse.Namespace) -> int:
+    from server.bench.dashboard import describe, run
+
+    if args.trials < 1 or args.list_size < 1 or args.cap <= 0:
+        raise CliError("--trials and --list-size must be at least 1, and --cap positive")
+    out = run(trials=args.trials, cap_s=args.cap, list_size=args.list_size, progress=not args.json)
+    print(json.dumps(out) if args.json else "\n".join(describe(out)))
+    return 0
+
+
 def _db_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
     p.add_argument("--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the "
@@ -161,3 +172,10 @@ def add_service_commands(sub, bench) -> None:
                     help="load generator: wrk when installed (make bench installs it), else Python httpx")
     ba.add_argument("--json", action="store_true")
     ba.set_defaults(func=_bench_api)
+
+    bd = bench.add_parser("dashboard", help="trial-page event latency in Chromium, and the trials list at 500 trials")
+    bd.add_argument("--trials", type=int, default=2, help="trials watched with and without the 3-D view, each")
+    bd.add_argument("--cap", type=float, default=20.0, help="simulated seconds per watched trial")
+    bd.add_argument("--list-size", type=int, default=500, help="trials in the list")
+    bd.add_argument("--json", action="store_true")
+    bd.set_defaults(func=_bench_dashboard)

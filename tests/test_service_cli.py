@@ -82,3 +82,8 @@ def test_bench_api_reports_latency_percentiles() -> None:
     out = json.loads(res.stdout)
     assert out["requests"] > 10 and out["errors"] == 0 and out["client"] == "httpx"
     assert 0 < out["p50_ms"] <= out["p90_ms"] <= out["p99_ms"]
+
+
+def test_bench_dashboard_rejects_bad_counts_in_one_line() -> None:
+    res = run("bench", "dashboard", "--trials", "0")
+    assert res.returncode == 2 and "--trials" in res.stderr and "Traceback" not in res.stderr, res.stderr

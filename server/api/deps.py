@@ -10,11 +10,13 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import timedelta
 from typing import Annotated, Literal
+from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select, update
 from sqlalchemy.ext.asyncio import AsyncSession
+from starlette.requests import HTTPConnection
 
 from server.api.state import Services
 from server.db.base import utcnow
@@ -59,6 +61,7 @@ class Principal:
     role: Role
     via: Literal["session", "token"]
     token_id: int | None = None
+    session_id: int | None = None
 
     @property
     def id(self) -> int:
@@ -100,7 +103,7 @@ async def principal(request: Request,
     p, expires, csrf_hash = hit
     if expires <= now:
         raise _unauthorized("session expired: log in again")
-    if request.method not in SAFE_METHODS:
+    if request.scope.get("method", "GET") not in SAFE_METHODS:  # a websocket handshake is a GET
         sent = request.headers.get(CSRF_HEADER, "")
         if not sent or not hmac.compare_digest(hash_token(sent), csrf_hash):
             raise HTTPException(403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the "
@@ -127,7 +130,25 @@ async def _resolve_session(s: AsyncSession, token_hash: str) -> tuple[Principal,
         raise _unauthorized("session expired: log in again")
     if not sess.user.active:
         raise _unauthorized("this account is disabled")
-    return Principal(sess.user, sess.user.role, "session"), sess.expires_at, sess.csrf_hash
+    return Principal(sess.user, sess.user.role, "session", session_id=sess.id), sess.expires_at, sess.csrf_hash
+
+
+async def optional_principal(request: Request) -> Principal | None:
+    """The signed-in user of a browser page, or None (the page then redirects to the login)."""
+    try:
+        return await principal(request, await bearer(request))
+    except HTTPException as e:
+        if e.status_code == 401:
+            return None
+        raise
+
+
+def same_origin(conn: HTTPConnection) -> bool:
+    """Whether a browser request comes from a page of this service (no Origin header: not a browser)."""
+    origin = conn.headers.get("origin")
+    if origin is None:
+        return True
+    return urlsplit(origin).netloc == conn.headers.get("host", "")
 
 
 def require(role: Role):

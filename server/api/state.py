@@ -1,16 +1,19 @@
-"""What the running service holds: settings, the database, the event bus, the job runner, the login throttle."""
+"""What the running service holds: settings, the database, the event bus, the job runner, the login throttle,
+the live 3-D views."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
 
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
 from server.api.throttle import LoginThrottle
+from server.api.viewer_tickets import ViewerTickets
 from server.config import Settings
 from server.jobs.bus import EventBus
 from server.jobs.runner import JobRunner
+from server.viz.live import VizHub
 
 
 @dataclass
@@ -24,3 +27,5 @@ class Services:
     commits: CommitCounter
     responses: ResponseCache
     credentials: CredentialCache
+    viz: VizHub | None = None
+    tickets: ViewerTickets = field(default_factory=ViewerTickets)

@@ -18,7 +18,7 @@ from tqdm import tqdm
 from server.bench.service_process import start, wait_for
 
 
-def _percentile(xs: list[float], q: float) -> float:
+def percentile(xs: list[float], q: float) -> float:
     xs = sorted(xs)
     return xs[min(len(xs) - 1, round(q * (len(xs) - 1)))] if xs else float("nan")
 
@@ -86,8 +86,8 @@ def _httpx(url: str, headers: dict, clients: int, duration_s: float, warmup_s: f
     lat, errors = asyncio.run(_load(url, headers, clients, duration_s, warmup_s, progress))
     ms = [x * 1000 for x in lat]
     return {"requests": len(ms), "errors": errors, "rps": round(len(ms) / duration_s, 1),
-            "p50_ms": round(_percentile(ms, 0.5), 2), "p90_ms": round(_percentile(ms, 0.9), 2),
-            "p99_ms": round(_percentile(ms, 0.99), 2), "max_ms": round(max(ms), 2) if ms else None,
+            "p50_ms": round(percentile(ms, 0.5), 2), "p90_ms": round(percentile(ms, 0.9), 2),
+            "p99_ms": round(percentile(ms, 0.99), 2), "max_ms": round(max(ms), 2) if ms else None,
             "mean_ms": round(statistics.fmean(ms), 2) if ms else None, "client": "httpx"}
 
 

@@ -10,13 +10,23 @@ from collections import defaultdict
 class EventBus:
     def __init__(self) -> None:
         self._waiters: dict[int, set[asyncio.Event]] = defaultdict(set)
+        self._versions: dict[int, int] = defaultdict(int)
 
     def publish(self, trial_id: int) -> None:
+        self._versions[trial_id] += 1
         for ev in self._waiters.get(trial_id, ()):
             ev.set()
 
-    async def wait(self, trial_id: int, timeout: float) -> None:
-        """Return when the trial publishes or after ``timeout`` (a worker in another process cannot publish)."""
+    def version(self, trial_id: int) -> int:
+        """How many times the trial has published: read it before a query, pass it to ``wait``."""
+        return self._versions.get(trial_id, 0)
+
+    async def wait(self, trial_id: int, timeout: float, seen: int | None = None) -> None:
+        """Return when the trial publishes or after ``timeout`` (a worker in another process cannot publish).
+        With ``seen`` (a ``version`` read earlier), return at once if it has published since: a commit that
+        lands between a reader's query and its wait is not missed."""
+        if seen is not None and self.version(trial_id) != seen:
+            return
         ev = asyncio.Event()
         self._waiters[trial_id].add(ev)
         try:

@@ -19,6 +19,7 @@ from server.jobs.bus import EventBus
 from server.jobs.ingest import TrialIngest
 from server.jobs.robot_backend import NoRobot, RobotBackend
 from server.jobs.trial_process import TrialProcess
+from server.viz.live import VizHub
 
 log = logging.getLogger("sgtm.jobs")
 
@@ -30,6 +31,8 @@ class _Running:
     kind: JobKind
     task: asyncio.Task | None = None
     cancel: asyncio.Event = field(default_factory=asyncio.Event)
+    viewing: bool = False  # a live 3-D view was opened for it
+    finished: bool = False  # the trial logged trial_finished: its 3-D recording is kept
 
 
 def spec_of(job: Job, trial: Trial) -> dict:
@@ -44,13 +47,14 @@ def spec_of(job: Job, trial: Trial) -> dict:
 
 class JobRunner:
     def __init__(self, sm: async_sessionmaker, settings: Settings, bus: EventBus,
-                 robot: RobotBackend | None = None) -> None:
-        self.sm, self.settings, self.bus = sm, settings, bus
+                 robot: RobotBackend | None = None, viz: VizHub | None = None) -> None:
+        self.sm, self.settings, self.bus, self.viz = sm, settings, bus, viz
         self.robot = robot or NoRobot()
         self.worker_id = store.worker_id()
         self.running: dict[int, _Running] = {}
         self._wake = asyncio.Event()
         self._tasks: list[asyncio.Task] = []
+        self._closing_views: set[asyncio.Task] = set()
         self._stopping = False
         self.started = False
         self.recovered: list[store.Recovered] = []
@@ -94,6 +98,8 @@ class JobRunner:
             if r.task is not None:
                 with contextlib.suppress(asyncio.CancelledError, Exception):
                     await r.task
+        if self._closing_views:  # recordings being written: let them finish
+            await asyncio.wait(set(self._closing_views), timeout=60)
         self.started = False
 
     def wake(self) -> None:
@@ -206,11 +212,44 @@ class JobRunner:
             self.running.pop(r.job_id, None)
             self.bus.publish(r.trial_id)
             self.wake()
+            if not self._stopping:  # on shutdown the app closes every view itself
+                self._close_view(r)
+
+    def recording_path(self, trial_id: int) -> Path:
+        """Where a finished trial's 3-D recording is kept (the latest attempt's)."""
+        return self.settings.trials_dir / str(trial_id) / "scene.viser"
+
+    async def _open_view(self, r: _Running) -> bool:
+        if self.viz is None:
+            return False
+        try:
+            await asyncio.to_thread(self.viz.open, r.trial_id)
+            r.viewing = True
+        except Exception:  # the 3-D view is a convenience: a trial runs without it
+            log.exception("trial %s: could not start its 3-D view", r.trial_id)
+        return r.viewing
+
+    def _close_view(self, r: _Running) -> None:
+        """Write the recording and stop the view in the background, after the job's status is stored: a slow
+        disk or a stuck viser server never holds a finished trial in ``running``."""
+        if self.viz is None or not r.viewing:
+            return
+        keep = self.recording_path(r.trial_id) if r.finished else None
+
+        async def close() -> None:
+            try:
+                await asyncio.to_thread(self.viz.close, r.trial_id, keep)
+            except Exception:
+                log.exception("trial %s: could not save its 3-D recording", r.trial_id)
+
+        task = asyncio.create_task(close(), name=f"view-close-{r.trial_id}")
+        self._closing_views.add(task)
+        task.add_done_callback(self._closing_views.discard)
 
     async def _run_sim(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
         ingest.dir.mkdir(parents=True, exist_ok=True)
-        proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice)
+        proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice, scene=await self._open_view(r))
         error: str | None = None
 
         async def on_cancel() -> None:
@@ -224,6 +263,8 @@ class JobRunner:
             async for kind, payload in proc.messages():
                 if kind == "event":
                     await ingest.event(payload)
+                elif kind == "scene" and self.viz is not None:
+                    self.viz.push(r.trial_id, payload)
                 elif kind == "error":
                     error = str(payload)
             code = await proc.join()
@@ -241,6 +282,7 @@ class JobRunner:
     def _final(self, ingest: TrialIngest, r: _Running, error: str | None, code: int | None
                ) -> tuple[JobStatus, str | None]:
         fin = ingest.finished
+        r.finished = fin is not None
         if fin is not None and fin.get("reason") == "cancelled":
             return JobStatus.CANCELLED, None
         if fin is not None:
@@ -254,14 +296,18 @@ class JobRunner:
         from server.sgtm.recording import TrialRecorder
         from server.sgtm.trial import run_trial
         from server.vision.backends import make
+        from server.viz.snapshot import SceneFeed
 
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
         session = await self.robot.open(spec)
         recorder = TrialRecorder(ingest.dir)
+        feed = SceneFeed(session.robot, session.truth) if await self._open_view(r) else None
 
         async def sink(ev, obs) -> None:
             await recorder(ev, obs)
             await ingest.event(ev.model_dump(mode="json"))
+            if feed is not None and self.viz is not None:
+                await feed.send(ev, obs, lambda up: self.viz.push(r.trial_id, up))
 
         try:
             perception = make(spec["perception"])

@@ -18,10 +18,10 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-Message = tuple[str, Any]  # ("event", event dict) | ("error", text)
+Message = tuple[str, Any]  # ("event", event dict) | ("scene", 3-D view update) | ("error", text)
 
 
-def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int) -> None:
+def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int, scene: bool) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the service, which decides
     if nice:
         os.nice(nice)
@@ -42,7 +42,8 @@ def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int) -> Non
 
         threading.Thread(target=watch, daemon=True, name="cancel-watch").start()
         await run_sim_trial(TrialSpec(**spec), out=Path(out_dir),
-                            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))), cancel=stop)
+                            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
+                            on_scene=(lambda up: conn.send(("scene", up))) if scene else None, cancel=stop)
 
     try:
         asyncio.run(main())
@@ -58,11 +59,11 @@ def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int) -> Non
 class TrialProcess:
     """Parent-side handle: start the child, read its messages without blocking the loop, cancel, kill."""
 
-    def __init__(self, spec: dict, out_dir: Path, nice: int = 10) -> None:
+    def __init__(self, spec: dict, out_dir: Path, nice: int = 10, scene: bool = False) -> None:
         ctx = mp.get_context("spawn")  # never fork a process that runs an event loop and threads
         self._conn, child_conn = ctx.Pipe(duplex=False)
         self._cancel = ctx.Event()
-        self.process = ctx.Process(target=_child, args=(spec, str(out_dir), child_conn, self._cancel, nice),
+        self.process = ctx.Process(target=_child, args=(spec, str(out_dir), child_conn, self._cancel, nice, scene),
                                    name="sgtm-sim-trial", daemon=True)
         self.process.start()
         child_conn.close()

@@ -41,6 +41,8 @@ class StopChecked(_Event):
     remaining_m: float
     result: dict[str, Any]
     compute_s: float
+    # The crop the decision counted points in: its 8 corners in the base frame (m) and in the image (px)
+    crop: dict[str, list[list[float]]] = Field(default_factory=dict)
 
 
 class ActionStarted(_Event):

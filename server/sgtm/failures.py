@@ -127,3 +127,13 @@ def classify(events: Sequence[_Event], result: TrialResult, rules: FailureRules 
     if result.termination_correct:
         return []
     return [m for m, rule in RULES.items() if rule(events, result, rules)]
+
+#: The paper's wording of each failure mode (§V-D), shown where operators log them.
+MODE_NAMES = {
+    "A": "Unseen or complex knots form and are not detected",
+    "B": "The cable falls out of the reachable workspace",
+    "C": "Repeated false-positive knots during physical tracing hit the time limit",
+    "D": "Missed knots during physical tracing cause knots to tighten",
+    "E": "Knot untangled, but not enough time to check termination",
+    "F": "Robot system or reset errors",
+}

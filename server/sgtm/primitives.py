@@ -17,6 +17,7 @@ from server.robot.types import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.events import StopChecked
 from server.sgtm.grasp_planner import Grasp, NoGrasp, jaw_yaw, plan_grasp, strand_pixels
+from server.vision import stop_condition
 from server.vision.frame import Frame
 from server.vision.percept import KnotDetection, StopDecision, TraceResult
 
@@ -434,7 +435,8 @@ async def physical_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -
         res, dt = await ctx.compute(lambda f=frame, p=slider_pos, r=remaining: ctx.perception.stop_condition(
             f, p, front, r))
         await ctx.emit(StopChecked(frame_id=obs.frame_id, segment=k, remaining_m=round(remaining, 3),
-                                   result=res.to_dict(), compute_s=round(dt, 4)), None)
+                                   result=res.to_dict(), compute_s=round(dt, 4),
+                                   crop=_crop_geometry(frame, slider_pos, front, ctx.perception.cfg.stop)), None)
         if res.decision is StopDecision.ENDPOINT:
             await release_all(ctx)
             return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3)})
@@ -558,3 +560,11 @@ PRIMITIVES = {
 
 __all__ = ["FAILED", "PRIMITIVES", "DualCageParams", "IsolateParams", "NoGrasp", "Outcome", "PrimitiveOutcome",
            "ReidemeisterParams", "Scene", "ShakeParams", "TraceParams", "grasp", "release_all"]
+
+
+def _crop_geometry(frame: Frame, gripper: np.ndarray, front: np.ndarray,
+                   cfg: stop_condition.StopConditionConfig) -> dict[str, list[list[float]]]:
+    """The stop condition's crop as logged: corners in the base frame and in the image."""
+    corners = stop_condition.crop_corners(gripper, front, cfg)
+    uv, _ = frame.camera.project(corners)
+    return {"corners_m": np.round(corners, 4).tolist(), "corners_px": np.round(uv, 1).tolist()}

@@ -12,12 +12,15 @@ from server.sgtm.events import _Event
 from server.sgtm.recording import TrialRecorder
 from server.sgtm.trial import Sink, TrialRun, TrialSpec, run_trial
 from server.vision.backends import make
+from server.viz.snapshot import SceneFeed, SceneUpdate
 
 
 async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: Path | None = None,
                         on_event: Callable[[_Event], None] | None = None,
+                        on_scene: Callable[[SceneUpdate], None] | None = None,
                         cancel: asyncio.Event | None = None) -> TrialRun:
-    """Generate the (tier, seed) start state, run the trial on it, and optionally record it to ``out``."""
+    """Generate the (tier, seed) start state, run the trial on it, and optionally record it to ``out``.
+    ``on_scene`` receives a 3-D view update after every event."""
     if spec.backend != "sim":
         raise ValueError(f"run_sim_trial runs on the simulator, not {spec.backend!r}")
     perception = make(spec.perception)
@@ -25,16 +28,20 @@ async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: 
                                       tightness=spec.tightness, position=spec.position,
                                       separation=spec.separation)
     recorder = TrialRecorder(out) if out is not None else None
+    feed = SceneFeed(session.robot, session.truth) if on_scene is not None else None
 
     async def sink(ev: _Event, obs) -> None:
         if recorder is not None:
             await recorder(ev, obs)
         if on_event is not None:
             on_event(ev)
+        if feed is not None:
+            await feed.send(ev, obs, on_scene)
 
     try:
         return await run_trial(session.robot, session.camera, perception, spec.policy, tier=spec.tier, cfg=cfg,
-                               sink=sink if (recorder or on_event) else None, truth=session.truth, seed=spec.seed,
+                               sink=sink if (recorder or on_event or feed) else None, truth=session.truth,
+                               seed=spec.seed,
                                config=spec.to_dict(), start_state=session.start_state, cap_s=spec.time_cap_s,
                                cancel=cancel, cable_radius_m=session.cable_radius_m)
     finally:

@@ -1,5 +1,6 @@
 """A camera frame with perception drawn on it: endpoints, knot boxes with class and score, ordered pull points,
-visual-trace stops and grasps, and the stop condition's decision. Inputs are the event dicts the trial logs."""
+visual traces with their stops and grasps, and the stop condition's crop and decision. Inputs are the event dicts
+the trial logs."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ ENDPOINT = (60, 220, 60)  # BGR
 KNOT = (40, 80, 240)
 PULL = (240, 160, 30)
 TRACE = (220, 60, 220)
+CROP = (30, 200, 230)
 TEXT = (255, 255, 255)
 
 
@@ -33,6 +35,9 @@ def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[s
     img = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) if gray.ndim == 2 else gray.copy()
     if perceived:
         for tr in perceived.get("traces", []):
+            if len(tr.get("path", [])) >= 2:
+                cv2.polylines(img, [np.round(np.asarray(tr["path"], dtype=float)).astype(np.int32)], False, TRACE,
+                              2, cv2.LINE_AA)
             if tr.get("stop_px") and tr.get("grasp_px"):
                 cv2.circle(img, _pt(tr["stop_px"]), 6, TRACE, 2, cv2.LINE_AA)
                 cv2.drawMarker(img, _pt(tr["grasp_px"]), TRACE, cv2.MARKER_CROSS, 12, 2)
@@ -56,6 +61,11 @@ def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[s
             _label(img, f"end {float(e.get('score', 0)):.2f}", (c[0] + 10, c[1] - 10), ENDPOINT)
     if stop:
         res = stop.get("result", {})
+        corners = np.asarray(stop.get("crop", {}).get("corners_px", []), dtype=float)
+        if corners.shape == (8, 2) and np.isfinite(corners).all():
+            hull = cv2.convexHull(np.round(corners).astype(np.int32))
+            colour = KNOT if res.get("decision") == "knot" else CROP
+            cv2.polylines(img, [hull], True, colour, 2, cv2.LINE_AA)
         _label(img, f"stop condition: {res.get('decision', '?')} ({res.get('n_points', 0)} pts, "
                     f"{float(stop.get('remaining_m', 0)):.2f} m left)", (8, 22), (90, 90, 90))
     return img

@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+TRACE_PATH_POINTS = 64  # a logged trace keeps at most this many of its pixels: enough to draw, small to store
+
 
 def _px(p: np.ndarray | tuple[float, float]) -> list[float]:
     return [round(float(p[0]), 2), round(float(p[1]), 2)]
@@ -113,4 +115,5 @@ class TraceResult:
 
     def to_dict(self) -> dict:
         return {"end": self.end.value, "stop_px": _px(self.stop_px), "grasp_px": _px(self.grasp_px),
-                "direction": [round(float(x), 4) for x in self.direction], "path_px": len(self.path)}
+                "direction": [round(float(x), 4) for x in self.direction], "path_px": len(self.path),
+                "path": [_px(q) for q in self.path[:: max(1, -(-len(self.path) // TRACE_PATH_POINTS))]]}

@@ -75,6 +75,17 @@ def _frame_axes(front: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return f, np.array([-f[1], f[0], 0.0])
 
 
+def crop_corners(gripper: np.ndarray, front: np.ndarray, cfg: StopConditionConfig = StopConditionConfig()
+                 ) -> np.ndarray:
+    """The 8 corners (base frame, m) of the box ``evaluate`` counts points in: for drawing and the 3-D view."""
+    f, lateral = _frame_axes(front)
+    g = np.asarray(gripper, dtype=np.float64)
+    xs = (cfg.crop_front_offset_m, cfg.crop_front_offset_m + cfg.crop_length_m)
+    ys = (-cfg.crop_width_m / 2, cfg.crop_width_m / 2)
+    zs = (-cfg.crop_depth_m, 0.0)
+    return np.array([g + x * f + y * lateral + np.array([0.0, 0.0, z]) for x in xs for y in ys for z in zs])
+
+
 def evaluate(frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: float,
              endpoints: Sequence[Keypoint], cfg: StopConditionConfig = StopConditionConfig()) -> StopResult:
     """Classify the cable ahead of the sliding gripper at ``gripper`` (base frame), sliding along ``front``."""

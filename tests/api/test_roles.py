@@ -32,6 +32,8 @@ NEEDS = {
     ("GET", "/api/metrics"): "viewer",
     ("POST", "/api/batches"): "operator",
     ("GET", "/api/batches/{batch_id}"): "viewer",
+    ("GET", "/api/trials/{trial_id}/viewer"): "viewer",
+    ("GET", "/api/trials/{trial_id}/scene.viser"): "viewer",
 }
 PARAMS = {"trial_id": "1", "n": "0", "kind": "gray.png", "failure_id": "999", "token_id": "999", "user_id": "999",
           "batch_id": "1"}

@@ -8,7 +8,7 @@ from server.sim import tracing_views
 from server.vision.backends import make
 from server.vision.frame import CameraModel, Frame
 from server.vision.percept import Keypoint, StopDecision
-from server.vision.stop_condition import StopConditionConfig, evaluate
+from server.vision.stop_condition import StopConditionConfig, crop_corners, evaluate
 
 
 def _ends(view) -> list[Keypoint]:
@@ -93,3 +93,21 @@ def test_thresholds_scale_with_point_density():
     assert cfg.density_scale(2210, 2210, 0.75) == pytest.approx(1.0)
     assert cfg.density_scale(1105, 1105, 0.75) == pytest.approx(0.25)
     assert cfg.density_scale(2210, 2210, 1.5) == pytest.approx(0.25)
+
+
+def test_the_logged_crop_is_the_box_the_points_are_counted_in():
+    """Points just inside the corners of ``crop_corners`` count; points just outside do not."""
+    cfg = StopConditionConfig()
+    g = np.array([0.1, 0.2, 0.45])
+    front = np.array([0.0, 2.0, 0.0])  # sliding along +y
+    corners = crop_corners(g, front, cfg)
+    assert corners.shape == (8, 3)
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    assert hi - lo == pytest.approx([cfg.crop_width_m, cfg.crop_length_m, cfg.crop_depth_m])
+    assert lo[1] == pytest.approx(g[1] + cfg.crop_front_offset_m) and hi[2] == pytest.approx(g[2])
+    inside = np.zeros((40, 40, 3), np.float32)
+    inside[10:30, 10:30] = (lo + hi) / 2 + np.array([0.0, 0.0, -0.001])
+    outside = inside.copy()
+    outside[10:30, 10:30] = hi + 0.002
+    for pts, n in ((inside, 400), (outside, 0)):
+        assert evaluate(_frame_with(pts), g, front, 2.0, [], cfg).n_points == n

@@ -146,6 +146,7 @@ async def _stream(request: Request, trial_id: int, after: int, type_: str | None
                 yield format_sse_event(event="end", data_str=json.dumps({"status": None, "reason": "unauthorized"}))
                 return
             last_auth = loop.time()
+        seen = svc.bus.version(trial_id)
         async with svc.sm() as s:
             # the status first: if it says finished, every event was committed before it
             status = await s.scalar(select(Job.status).join(Trial, Trial.job_id == Job.id).where(Trial.id == trial_id))
@@ -168,7 +169,7 @@ async def _stream(request: Request, trial_id: int, after: int, type_: str | None
         if loop.time() - last_sent > SSE_KEEPALIVE_S:
             yield format_sse_event(comment="keepalive")
             last_sent = loop.time()
-        await svc.bus.wait(trial_id, timeout=1.0)
+        await svc.bus.wait(trial_id, timeout=1.0, seen=seen)
 
 
 # ---------------------------------------------------------------------- failure modes

@@ -1,0 +1,92 @@
+"""The relay to a trial's live viser server: who may connect (a ticket for this trial whose credential is still
+valid, or a same-site session cookie), the viser subprotocol passed through, and an open relay ended when its
+credential is revoked. Starlette's TestClient speaks the websocket protocol to the real app."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from urllib.parse import unquote
+
+import msgspec
+import pytest
+import viser
+from starlette.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
+from viser import _messages
+
+from server.api.routes import viewer
+from server.app import create_app
+from server.config import Settings
+from server.viz.live import VizHub
+from tests.api.conftest import ADMIN_PASSWORD
+
+SUBPROTOCOL = f"viser-v{viser.__version__}"
+CAMERA = msgspec.msgpack.encode(_messages.ViewerCameraMessage(
+    wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 1.0), fov=1.0, near=0.01, far=10.0, image_height=480,
+    image_width=640, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0)).as_serializable_dict())
+
+
+@pytest.fixture
+def client(tmp_path: Path, sqlite_url: str, monkeypatch):
+    monkeypatch.setattr(viewer, "RECHECK_S", 0.3)
+    app = create_app(Settings(data_dir=tmp_path / "data", database_url=sqlite_url, admin_password=ADMIN_PASSWORD,
+                              run_jobs=False), announce=lambda _m: None)
+    with TestClient(app, base_url="http://testserver") as c:
+        hub = VizHub()
+        app.state.services.viz = hub
+        r = c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
+        csrf = {"X-CSRF-Token": r.json()["csrf_token"]}
+        for _ in range(2):
+            assert c.post("/api/trials", json={"tier": 0, "seed": 1}, headers=csrf).status_code == 201
+        hub.open(1)
+        c.csrf = csrf
+        yield c
+        hub.close_all()
+
+
+def _ticket(c: TestClient, trial_id: int, headers: dict | None = None) -> str:
+    path = c.get(f"/api/trials/{trial_id}/viewer", headers=headers or {}).json()["websocket_path"]
+    return unquote(path.split("ticket=", 1)[1])
+
+
+def _refused(c: TestClient, url: str, code: int, **kw) -> None:
+    with pytest.raises(WebSocketDisconnect) as e, c.websocket_connect(url, subprotocols=[SUBPROTOCOL], **kw):
+        pass
+    assert e.value.code == code
+
+
+def test_a_ticket_for_this_trial_connects_with_the_viser_subprotocol(client: TestClient) -> None:
+    ticket = _ticket(client, 1)
+    with client.websocket_connect(f"/viewer/ws/1?ticket={ticket}", subprotocols=[SUBPROTOCOL]) as ws:
+        assert ws.accepted_subprotocol == SUBPROTOCOL
+        ws.send_bytes(CAMERA)
+        first = ws.receive_bytes()  # the scene viser holds for a new client
+        assert len(first) > 0
+        deadline = time.monotonic() + 10
+        while client.app.state.services.viz.clients(1) < 1:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+
+
+def test_strangers_and_wrong_tickets_are_refused(client: TestClient) -> None:
+    anonymous = TestClient(client.app, base_url="http://testserver")
+    _refused(anonymous, "/viewer/ws/1", 4401)
+    _refused(anonymous, "/viewer/ws/1?ticket=s1.1.99999999999.AAAAAAAAAAAAAAAAAAAAAAAA", 4401)
+    ticket_for_2 = unquote(client.get("/api/trials/2/viewer").json()["replay_path"] or "") or None
+    assert ticket_for_2 is None  # trial 2 has no view; reuse trial 1's ticket on trial 2 instead
+    _refused(anonymous, f"/viewer/ws/2?ticket={_ticket(client, 1)}", 4401)
+    _refused(client, "/viewer/ws/1", 4403, headers={"Origin": "https://evil.example"})  # cookie, foreign page
+    _refused(client, "/viewer/ws/2", 4404)  # signed in, but trial 2 has no live view
+
+
+def test_logging_out_ends_tickets_and_open_relays(client: TestClient) -> None:
+    ticket = _ticket(client, 1)
+    with client.websocket_connect(f"/viewer/ws/1?ticket={ticket}", subprotocols=[SUBPROTOCOL]) as ws:
+        ws.send_bytes(CAMERA)
+        ws.receive_bytes()
+        assert client.post("/api/auth/logout", headers=client.csrf).status_code == 204
+        with pytest.raises(WebSocketDisconnect):
+            for _ in range(10_000):  # the relay ends within its re-check period
+                ws.receive_bytes()
+    _refused(TestClient(client.app, base_url="http://testserver"), f"/viewer/ws/1?ticket={ticket}", 4401)

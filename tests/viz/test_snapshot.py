@@ -1,0 +1,59 @@
+"""Scene updates from a real simulated capture: the downsampled cloud, detections lifted to 3-D, the grippers and
+the simulator's cable."""
+
+import numpy as np
+import pytest
+
+from server.robot.sim_session import build_sim_session
+from server.sgtm.context import frame_of
+from server.sgtm.events import Captured, Perceived, StopChecked
+from server.vision.backends import make
+from server.viz.snapshot import FeedConfig, SceneFeed, lift
+
+
+@pytest.fixture(scope="module")
+def session():
+    s = build_sim_session(1, 3)
+    yield s
+    s.close()
+
+
+async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
+    feed = SceneFeed(session.robot, session.truth, FeedConfig(max_cloud_points=20_000))
+    obs = await session.camera.capture()
+    up = await feed.update(Captured(frame_id=obs.frame_id, purpose="perceive", t=1.5), obs)
+    pts, rgb = up["cloud"]
+    assert 5_000 < len(pts) <= 20_000 and pts.dtype == np.float32 and rgb.shape == (len(pts), 3)
+    assert np.percentile(pts[:, 2], 50) == pytest.approx(0.0, abs=0.005)  # mostly the table
+    cable = up["cable"]
+    assert cable.shape[1] == 3 and len(cable) > 50
+    assert set(up["grippers"]) == {"left", "right"}
+    assert up["grippers"]["left"]["grip"] in ("open", "cage", "pinch")
+
+    percept = make("classical").perceive(frame_of(obs, None))
+    ev = Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
+                   knots=[k.to_dict() for k in percept.knots], compute_s=0.1, t=1.6)
+    det = (await feed.update(ev, None))["detections"]
+    assert len(det["endpoints"]) == len(percept.endpoints) >= 1
+    truth = session.truth.cable_points()
+    ends = np.array([truth[0], truth[-1]])
+    for p in det["endpoints"]:  # each lifted endpoint lies at one of the cable's true ends
+        assert np.min(np.linalg.norm(ends[:, :2] - np.asarray(p)[:2], axis=1)) < 0.04
+    for k in det["knots"]:
+        assert all(0.005 <= s <= 0.5 for s in k["size"]) and k["class"]
+
+
+async def test_a_stop_check_carries_its_crop(session) -> None:
+    feed = SceneFeed(session.robot, None)
+    corners = [[0.1 * (i & 4), 0.1 * (i & 2), 0.1 * (i & 1)] for i in range(8)]
+    up = await feed.update(StopChecked(frame_id=0, segment=1, remaining_m=1.0, result={"decision": "knot"},
+                                       compute_s=0.01, crop={"corners_m": corners, "corners_px": []}), None)
+    assert up["crop"] == {"corners_m": corners, "decision": "knot"}
+    assert "cable" not in up  # no ground truth: hardware
+
+
+async def test_lift_uses_the_nearest_pixel_with_depth(session) -> None:
+    obs = await session.camera.capture()
+    v, u = np.argwhere(obs.depth > 0)[len(np.argwhere(obs.depth > 0)) // 2]
+    assert lift(obs, (u, v), 3) == pytest.approx([round(float(x), 4) for x in obs.points[v, u]])
+    assert lift(obs, (-5, 10), 3) is None
