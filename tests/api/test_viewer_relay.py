@@ -45,14 +45,14 @@ def client(tmp_path: Path, sqlite_url: str, monkeypatch):
         hub.close_all()
 
 
-def _ticket(c: TestClient, trial_id: int, headers: dict | None = None) -> str:
-    path = c.get(f"/api/trials/{trial_id}/viewer", headers=headers or {}).json()["websocket_path"]
+def _ticket(c: TestClient, trial_id: int) -> str:
+    path = c.get(f"/api/trials/{trial_id}/viewer").json()["websocket_path"]
     return unquote(path.split("ticket=", 1)[1])
 
 
 def _refused(c: TestClient, url: str, code: int, **kw) -> None:
-    with pytest.raises(WebSocketDisconnect) as e, c.websocket_connect(url, subprotocols=[SUBPROTOCOL], **kw):
-        pass
+    with pytest.raises(WebSocketDisconnect) as e, c.websocket_connect(url, subprotocols=[SUBPROTOCOL], **kw) as ws:
+        ws.receive_bytes()  # not reached: the handshake itself is refused
     assert e.value.code == code
 
 
@@ -73,9 +73,7 @@ def test_strangers_and_wrong_tickets_are_refused(client: TestClient) -> None:
     anonymous = TestClient(client.app, base_url="http://testserver")
     _refused(anonymous, "/viewer/ws/1", 4401)
     _refused(anonymous, "/viewer/ws/1?ticket=s1.1.99999999999.AAAAAAAAAAAAAAAAAAAAAAAA", 4401)
-    ticket_for_2 = unquote(client.get("/api/trials/2/viewer").json()["replay_path"] or "") or None
-    assert ticket_for_2 is None  # trial 2 has no view; reuse trial 1's ticket on trial 2 instead
-    _refused(anonymous, f"/viewer/ws/2?ticket={_ticket(client, 1)}", 4401)
+    _refused(anonymous, f"/viewer/ws/2?ticket={_ticket(client, 1)}", 4401)  # trial 1's ticket on trial 2
     _refused(client, "/viewer/ws/1", 4403, headers={"Origin": "https://evil.example"})  # cookie, foreign page
     _refused(client, "/viewer/ws/2", 4404)  # signed in, but trial 2 has no live view
 

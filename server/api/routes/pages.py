@@ -78,6 +78,8 @@ async def login_without_script(request: Request) -> Response:
 
 # ---------------------------------------------------------------------- trials list
 class _Filters:
+    """The trials list's filters from the query string; unknown values mean "any" rather than an error page."""
+
     def __init__(self, status: str | None, tier: int | None, policy: str | None, perception: str | None,
                  backend: str | None, batch: int | None, page: int) -> None:
         self.status = status if status in STATUSES else None
