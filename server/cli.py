@@ -266,7 +266,8 @@ def _trial(args: argparse.Namespace) -> int:
     r = run.result
     d = r.to_dict()
     keys = ("untangled", "terminated", "termination_correct", "false_termination", "actions",
-            "time_to_untangle_s", "time_to_terminate_s", "knots_untangled", "failure_modes", "sim_rtf")
+            "time_to_untangle_s", "time_to_terminate_s", "knots_untangled", "failure_modes", "sim_rtf",
+            "action_mix", "wall_profile")
     if args.json:
         print(json.dumps({**{k: d[k] for k in keys}, "reason": r.reason, "duration_s": d["duration_s"],
                           "wall_s": d["wall_s"], **({"out": str(out)} if out else {})}))
@@ -276,6 +277,10 @@ def _trial(args: argparse.Namespace) -> int:
         print(f"  untangled {r.untangled} (at {d['time_to_untangle_s']} s), terminated {r.terminated}, "
               f"correct {r.termination_correct}, knots untangled {r.knots_untangled}/{r.knots_initial}, "
               f"failure modes {' '.join(r.failure_modes) or '-'}")
+        mix = r.action_mix
+        counts = ", ".join(f"{p} {v['count']}" for p, v in mix["per_primitive"].items() if v["count"])
+        shakes = ", ".join(f"{c} {n}" for c, n in mix["recovery_shakes"].items() if n) or "none"
+        print(f"  actions: {counts or 'none'}; recovery shakes: {shakes}; table re-grasps {mix['table_regrasps']}")
         if out:
             print(f"  events and frames in {out}")
     return 0
@@ -284,7 +289,7 @@ def _trial(args: argparse.Namespace) -> int:
 def _bench_trials(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from server.bench import trials
+    from server.bench import trial_log, trials
 
     try:
         tiers = sorted({int(t) for t in args.tiers.split(",")})
@@ -299,7 +304,23 @@ def _bench_trials(args: argparse.Namespace) -> int:
     _trial_spec(ns)  # validates the policy and the perception backend
     specs = trials.protocol(tiers, args.per_tier, args.seed, args.policy, args.perception, args.time_cap)
     log = Path(args.log) if args.log else None
-    bar = tqdm(total=len(specs), unit="trial", desc="protocol", file=sys.stderr)
+    if args.resume and log is None:
+        raise CliError("--resume needs --log FILE: the log says which trials are done")
+    try:
+        done = trial_log.read(log) if log is not None else []
+    except (trial_log.TrialLogError, OSError) as e:
+        raise CliError(str(e)) from e
+    if done and not args.resume:
+        raise CliError(f"{log} already holds {len(done)} trials: add --resume to run only the missing ones, or "
+                       "log to another file")
+    other = {(r["spec"].get("policy"), r["spec"].get("perception")) for r in done} - {(args.policy,
+                                                                                         args.perception)}
+    if other:
+        p, b = sorted(other, key=str)[0]
+        raise CliError(f"{log} holds trials of policy {p!r} with perception {b!r}; resume it with those, or log "
+                       "to another file")
+    todo = trial_log.pending(specs, done)
+    bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", desc="protocol", file=sys.stderr)
 
     def progress(row: dict) -> None:
         r = row["result"]
@@ -307,15 +328,30 @@ def _bench_trials(args: argparse.Namespace) -> int:
         bar.update(1)
 
     try:
-        rows = trials.run(specs, args.workers, progress, log)
+        rows = trials.run(todo, args.workers, progress, log)
     finally:
         bar.close()
-    t = trials.tables(rows)
+    t = trials.tables(done + rows)  # the whole log
     if args.json:
         print(json.dumps(t))
     else:
         print("\n".join(trials.describe(t)))
     return 0
+
+
+def _trials_report(args: argparse.Namespace) -> int:
+    from server.bench import report, trial_log
+
+    path = Path(args.log)
+    if not path.is_file():
+        raise CliError(f"{path}: no such log file")
+    try:
+        rows = trial_log.read(path)
+    except (trial_log.TrialLogError, OSError) as e:
+        raise CliError(str(e)) from e
+    if not rows:
+        raise CliError(f"{path} holds no finished trials")
+    return _print_figures(report.report(rows), report.describe, args.json)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -366,8 +402,16 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--workers", type=int, default=2, help="worker processes")
     bt.add_argument("--time-cap", type=float, help="override the paper's per-tier caps (s of trial time)")
     bt.add_argument("--log", help="append each finished trial to this JSON-lines file")
+    bt.add_argument("--resume", action="store_true",
+                    help="run only the trials not yet in --log (same spec and seed); the tables cover the whole log")
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(func=_bench_trials)
+
+    trs = sub.add_parser("trials", help="protocol logs").add_subparsers(dest="trials_command", required=True)
+    rp = trs.add_parser("report", help="where a log's actions and trial time went, per primitive and cause")
+    rp.add_argument("log", help="a JSON-lines log written by `sgtm bench trials --log`")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=_trials_report)
 
     tr = sub.add_parser("trial", help="run one SGTM trial on the simulator")
     tr.add_argument("--tier", type=int, required=True, choices=(0, 1, 2))

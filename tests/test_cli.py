@@ -145,6 +145,16 @@ def test_one_short_trial_end_to_end(tmp_path):
         assert key in r
     assert r["untangled"] and r["time_to_untangle_s"] == 0.0  # tier 0 starts untangled
     assert r["actions"] >= 1 and r["sim_rtf"] > 0
+    # The action mix adds up: every action is one primitive's, and its timings cover the trial clock.
+    mix = r["action_mix"]
+    assert sum(p["count"] for p in mix["per_primitive"].values()) == mix["actions"] == r["actions"]
+    assert sum(sum(p["outcomes"].values()) for p in mix["per_primitive"].values()) == r["actions"]
+    booked = sum(p[k] for p in mix["per_primitive"].values()
+                 for k in ("robot_s", "capture_s", "perception_s", "planning_s"))
+    assert booked + mix["between_actions_s"] == pytest.approx(r["duration_s"], abs=0.05)
+    assert booked == pytest.approx(r["duration_s"], rel=0.2)  # nearly all of it inside action cycles
+    assert set(mix["recovery_shakes"]) == {"no_grasp", "unreachable", "grasp_missed", "fault", "other"}
+    assert r["wall_profile"]["physics_s"] > 0 and r["wall_profile"]["render_s"] > 0
     lines = (out / "events.jsonl").read_text().splitlines()
     events = [json.loads(x) for x in lines]
     assert [e["seq"] for e in events] == list(range(len(events)))

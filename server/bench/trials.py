@@ -3,11 +3,11 @@ numbers beside ours and Wilson 95 % intervals on every rate."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from server.bench import trial_log
 from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
 from server.sgtm.protocol import protocol, tables
@@ -19,14 +19,15 @@ def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] |
         log: Path | None = None) -> list[dict]:
     """Run trials in worker processes; each finished trial is appended to ``log`` (JSON lines) at once."""
     rows: list[dict] = []
+    if not specs:
+        return rows
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_sim_trial_sync, s) for s in specs]
         for f in as_completed(futures):
             row = f.result()
             rows.append(row)
             if log is not None:
-                with open(log, "a", encoding="utf-8") as fh:
-                    fh.write(json.dumps(row) + "\n")
+                trial_log.append(log, row)
             if progress is not None:
                 progress(row)
     return rows

@@ -3,7 +3,7 @@ no driver attached a robot trial fails with a message saying so, instead of pret
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
@@ -19,7 +19,7 @@ class RobotSession:
     camera: DepthCamera
     truth: GroundTruth | None = None
     cable_radius_m: float = 0.0025
-    start_state: dict | None = None
+    start_state: dict = field(default_factory=dict)
 
     def close(self) -> None:
         closer = getattr(self.robot, "close", None)

@@ -294,8 +294,7 @@ class JobRunner:
     async def _run_robot(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
         """A robot trial runs in this process (the robot drivers are async I/O), one at a time."""
         from server.sgtm.recording import TrialRecorder
-        from server.sgtm.trial import run_trial
-        from server.vision.backends import make
+        from server.sgtm.trial import TrialLoop, TrialSpec
         from server.viz.snapshot import SceneFeed
 
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
@@ -310,11 +309,7 @@ class JobRunner:
                 await feed.send(ev, obs, lambda up: self.viz.push(r.trial_id, up))
 
         try:
-            perception = make(spec["perception"])
-            await run_trial(session.robot, session.camera, perception, spec["policy"], tier=spec["tier"],
-                            sink=sink, truth=session.truth, seed=spec["seed"], config=spec,
-                            start_state=session.start_state, cap_s=spec.get("time_cap_s"), cancel=r.cancel,
-                            cable_radius_m=session.cable_radius_m)
+            await TrialLoop(TrialSpec(**spec), session, sink=sink, cancel=r.cancel).run()
         except asyncio.CancelledError:
             await asyncio.shield(session.robot.stop())
             await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial",

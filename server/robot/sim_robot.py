@@ -3,17 +3,19 @@ renderer. Physics and rendering run on one worker thread that owns the world, ne
 
 Motions follow time-parametrised paths at YuMi-like limits, every waypoint passes the reachability and
 singularity gate, and the robot's clock is simulated time. While nothing touches the cable and it is at rest
-(grippers open, cable slower than ``quiescent_speed_mps``), free moves and waits skip the physics and only
-advance the clock: the world would not change.
+(grippers open, the cable slower than ``quiescent_speed_mps`` and in equilibrium), free moves and waits skip the
+physics and only advance the clock: the world would not change.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import TypeVar
 
 import numpy as np
@@ -37,13 +39,39 @@ class SimRobotConfig:
     sample_dt_s: float = 0.01
     settle_s: float = 0.15  # the controller's fine-point settling at the end of a motion
     quiescent_speed_mps: float = 0.005
+    # A resting cable's vertices accelerate < 0.03 m/s² (measured); one just let go of, > 50 m/s² (g / 10 between)
+    quiescent_accel_mps2: float = 1.0
     stationary_speed_mps: float = 0.01  # gripper speed below which the camera may expose
     skip_quiescent: bool = True
+    reach_cache_m: float = 0.002  # can_reach answers are shared between poses this close
+    reach_cache_rad: float = 0.02  # (and this close in wrist angle)
 
 
 @dataclass(frozen=True)
 class SimCameraConfig:
     capture_s: float = 0.6  # PhoXi M exposure plus transfer at 1032 x 772 (modelled)
+
+
+@dataclass
+class WallProfile:
+    """Wall-clock seconds the simulation spent, by what on: stepping physics, checking motions against the
+    arms' kinematics before they run, rendering camera frames. (Perception and planning are booked by the trial.)"""
+
+    physics_s: float = 0.0
+    motion_checks_s: float = 0.0
+    render_s: float = 0.0
+    skipped_sim_s: float = 0.0  # simulated time that passed without physics (nothing touching a resting cable)
+
+    @contextlib.contextmanager
+    def timed(self, key: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            setattr(self, key, getattr(self, key) + time.perf_counter() - t0)
+
+    def to_dict(self) -> dict[str, float]:
+        return {k: round(v, 2) for k, v in asdict(self).items()}
 
 
 class SimRobot:
@@ -58,6 +86,10 @@ class SimRobot:
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sim-physics")
         self._skipped_s = 0.0
         self._commanded: dict[Arm, Grip] = dict(world.grips)
+        self.wall = WallProfile()
+        # Kinematic answers by rounded pose: planners ask about the same poses many times, and an unreachable
+        # pose costs every IK restart (~0.4 s) to refuse.
+        self._reach_cache: dict[tuple, bool] = {}
 
     # ----------------------------------------------------------------- plumbing
     async def run(self, fn: Callable[[], T]) -> T:
@@ -74,7 +106,7 @@ class SimRobot:
     def _quiescent(self) -> bool:
         w = self.world
         return (self.cfg.skip_quiescent and all(g is Grip.OPEN for g in w.grips.values())
-                and w.cable_speed() < self.cfg.quiescent_speed_mps)
+                and w.cable_at_rest(self.cfg.quiescent_speed_mps, self.cfg.quiescent_accel_mps2))
 
     def _pose(self, arm: Arm) -> Pose:
         return Pose.from_xyzyaw(self.world.gripper_pose(arm))
@@ -103,21 +135,23 @@ class SimRobot:
 
         ``joint_space`` moves (home, recovery) check only their targets: the controller interpolates joints.
         """
-        for arm, w in paths.items():
-            if joint_space:
-                self.gate.forget(arm)
-                self.gate.check(arm, w[-1])
-                continue
-            for k in range(1, len(w)):
-                self.gate.check(arm, w[k], start=w[k - 1])
+        with self.wall.timed("motion_checks_s"):
+            for arm, w in paths.items():
+                if joint_space:
+                    self.gate.forget(arm)
+                    self.gate.check(arm, w[-1])
+                    continue
+                for k in range(1, len(w)):
+                    self.gate.check(arm, w[k], start=w[k - 1])
         setpoints, duration = plan(paths, limits, self.cfg.sample_dt_s)
         if self._quiescent():
             self.world.place_grippers({a: w[-1] for a, w in paths.items()})
-            self._skipped_s += duration + self.cfg.settle_s
+            self._skip(duration + self.cfg.settle_s)
             return MotionResult(True, False, duration + self.cfg.settle_s, self._poses(), {a: 0.0 for a in Arm},
                                 detail or {})
-        rep = self.world.track(setpoints, self.cfg.sample_dt_s, force_limit_n=force_limit,
-                               settle_s=self.cfg.settle_s)
+        with self.wall.timed("physics_s"):
+            rep = self.world.track(setpoints, self.cfg.sample_dt_s, force_limit_n=force_limit,
+                                   settle_s=self.cfg.settle_s)
         d = dict(detail or {})
         if rep.stopped_arm is not None:
             d["stopped_arm"] = rep.stopped_arm.value
@@ -174,7 +208,8 @@ class SimRobot:
         for other in Arm:
             if other is not arm:
                 paths[other] = np.repeat(self.world.gripper_pose(other)[None, :], len(t), axis=0)
-        rep = self.world.track(paths, self.cfg.sample_dt_s, settle_s=self.cfg.settle_s)
+        with self.wall.timed("physics_s"):
+            rep = self.world.track(paths, self.cfg.sample_dt_s, settle_s=self.cfg.settle_s)
         return MotionResult(rep.completed, rep.stopped_by_force, rep.duration_s, self._poses(),
                             dict(rep.peak_force_n), {"frequency_hz": round(f, 4), "clamped": f < frequency})
 
@@ -196,13 +231,19 @@ class SimRobot:
     async def set_grip(self, arm: Arm, grip: Grip) -> None:
         await self.run(lambda: self._set_grip(arm, grip))
 
+    def _skip(self, seconds: float) -> None:
+        """Let simulated time pass without physics (the world would not change)."""
+        self._skipped_s += seconds
+        self.wall.skipped_sim_s += seconds
+
     def _wait(self, seconds: float) -> None:
         if seconds <= 0:
             return
         if self._quiescent():
-            self._skipped_s += seconds
+            self._skip(seconds)
         else:
-            self.world.advance(seconds)
+            with self.wall.timed("physics_s"):
+                self.world.advance(seconds)
 
     async def wait(self, seconds: float) -> None:
         await self.run(lambda: self._wait(seconds))
@@ -214,16 +255,23 @@ class SimRobot:
         self._skipped_s += seconds
 
     def can_reach(self, arm: Arm, pose: Pose, path_from: Pose | None = None) -> bool:
+        key = (arm, _pose_key(pose, self.cfg), None if path_from is None else _pose_key(path_from, self.cfg))
+        known = self._reach_cache.get(key)
+        if known is not None:
+            return known
         try:
             if path_from is None:
                 self.gate.kinematics[arm.value].check_target(np.asarray(pose.position), yaw=pose.yaw)
             else:
-                probe = ReachGate(self.gate.kinematics, self.gate.path_waypoints)
+                probe = ReachGate(self.gate.kinematics, self.gate.path_waypoints,
+                                  strict_paths=self.gate.strict_paths)  # plan as the motion will be checked
                 probe.check(arm, path_from.as_xyzyaw())
                 probe.check(arm, pose.as_xyzyaw(), start=path_from.as_xyzyaw())
+            ok = True
         except RobotFault:
-            return False
-        return True
+            ok = False
+        self._reach_cache[key] = ok
+        return ok
 
     def _state(self) -> RobotState:
         return RobotState(self._poses(), dict(self._commanded), {a: self._holding(a) for a in Arm}, self.time_s,
@@ -244,6 +292,11 @@ class SimRobot:
         await self.home()
 
 
+def _pose_key(pose: Pose, cfg: SimRobotConfig) -> tuple[int, int, int, int]:
+    x, y, z = (round(v / cfg.reach_cache_m) for v in pose.position)
+    return x, y, z, round((pose.yaw % (2 * math.pi)) / cfg.reach_cache_rad)
+
+
 class SimCamera:
     """``DepthCamera`` over the renderer: exposes for ``capture_s`` on the robot's clock, only while stationary."""
 
@@ -260,7 +313,8 @@ class SimCamera:
         if not self.robot._stationary():
             raise CameraFault("structured-light capture needs a static scene, but a gripper is moving")
         self.robot._wait(self.cfg.capture_s)
-        cap = self.renderer.render_world(self.robot.world)
+        with self.robot.wall.timed("render_s"):
+            cap = self.renderer.render_world(self.robot.world)
         fid = self._next_id
         self._next_id += 1
         self.captures[fid] = (cap, self.robot.world.cable_points().copy())

@@ -17,6 +17,10 @@ class SimSession:
     start_state: dict  # the tier generator's summary (spec, topology, attempts)
     cable_radius_m: float
 
+    def wall_profile(self) -> dict[str, float]:
+        """Where the simulation's wall-clock time went so far (physics, motion checks, rendering)."""
+        return self.robot.wall.to_dict()
+
     def close(self) -> None:
         self.robot.close()
 

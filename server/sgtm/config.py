@@ -3,7 +3,7 @@ is silent, marked "code"; ours where neither says, marked "ours"). design/paper-
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
@@ -21,6 +21,18 @@ class GraspConfig:
     # code: the flood fill continues while neighbouring depths differ by < 1.3 mm, at about half our pixel size
     strand_step_m: float = 0.002
     plug_clearance_m: float = 0.025  # ours: jaws stay this far from a detected endpoint (the plug)
+    max_px: float = 25.0  # ours: the requested pixel must have cable with depth this close
+    wide_max_px: float = 60.0  # ours: the same for shakes, where any nearby cable will do
+    candidate_stride: int = 3  # ours: every third strand pixel is scored (neighbours give the same grasp)
+    min_axis_points: int = 5  # ours: strand points the local cable axis is fitted to
+    off_axis_radii: float = 2.5  # ours: a point this many cable radii off the local axis is another strand
+    off_height_radii: float = 2.0  # ours: as is one this many radii above or below the grasp
+    trace_margin_px: int = 5  # ours: grasps along a visual trace stay this far short of where it stopped
+    max_reach_checks: int = 12  # ours: candidates (best first) tried against the arms' reach before giving up
+
+    def wide(self) -> GraspConfig:
+        """The search for shakes, where any nearby cable point will do."""
+        return replace(self, search_m=self.wide_search_m)
 
 
 @dataclass(frozen=True)
@@ -52,6 +64,11 @@ class ShakeConfig:
     drop_z_m: float = 0.1
     endpoint_inset_m: float = 0.03  # ours: grasp this far along the cable from a detected endpoint
     lift_speed_mps: float = 0.3
+    clear_m: float = 0.1  # ours: first lift straight up this far, clear of the cable around the grasp
+    # ours: a shake point out of reach is replaced by the nearest reachable cable, searched in steps of this ...
+    reach_step_m: float = 0.05
+    reach_search_m: float = 0.4  # ... up to this far from it
+    reach_tries: int = 12
 
 
 @dataclass(frozen=True)
@@ -63,6 +80,13 @@ class TracingConfig:
     station_x_m: tuple[float, float] = (0.25, 0.5)  # ours: the held stretch is lifted above its grasp, within
     station_abs_y_m: float = 0.35  # these limits
     station_advance_m: float = 0.4  # ours: and moved up to this far along the slide to give the puller room
+    station_step_m: float = 0.1  # ours: in steps of this
+    fallback_station_xy_m: tuple[float, float] = (0.35, 0.0)  # ours: where to trace when no station fits
+    fallback_station_advance_m: float = 0.2
+    slide_margin_m: float = 0.03  # ours: the sliding grasp is at least a gap plus this from the endpoint
+    ahead_min_px: int = 20  # ours: the visual trace must run this far past the grasp to set the slide direction
+    ahead_min_m: float = 0.03  # ours: and the cable it saw there be this far from the grasp
+    clear_m: float = 0.1  # ours: the arms first lift straight up this far from their grasps
     ahead_px: int = 100  # ours: the slide heads for the traced cable this far past the sliding grasp
     max_slide_angle_rad: float = 0.6  # ours: the slide stays within this of the robot's left-right axis
     min_behind_m: float = 0.35  # ours: the pulling arm must have at least this much room behind
@@ -71,9 +95,17 @@ class TracingConfig:
     regrasp_swing_m: float = 0.15  # ours: the held stretch is laid down swung this far sideways
     regrasp_settle_s: float = 1.0  # ours: let the laid stretch come to rest before the frame is taken
     regrasp_corridor_m: float = 0.015  # ours: on the laid stretch, within this of the line between the jaws
+    regrasp_forward_m: tuple[float, ...] = (0.0, 0.1, 0.2)  # ours: laid down this far forward, if the spot
+    # straight down is out of reach
+    regrasp_min_along_m: float = 0.1  # ours: the re-grasp is this far from the sliding arm's jaws at least
+    regrasp_end_clear_m: float = 0.05  # ours: and this far short of the pulling arm's
+    regrasp_on_table_radii: float = 3.0  # ours: cable higher than this many radii lies on another strand
+    regrasp_strand_pad_px: int = 20  # ours: the strand search reaches this far past the laid stretch
+    regrasp_max_px: float = 3.0  # ours: the re-grasp is planned on the chosen cable pixel itself
     held_fraction: float = 0.85  # ours: lift the held stretch to this fraction of its length (never stretched)
     table_z_m: float = 0.01  # ours: height the held stretch is laid down at for a re-grasp
     pull_speed_mps: float = 0.1
+    transfer_speed_mps: float = 0.2  # ours: the arms carry the held stretch at this speed
     settle_s: float = 2.0  # code: sleep 2 s after each pull "for the rope to settle"
     # ours: the paper's tracing has no force stop; this is the arm's torque-limit stand-in for a jammed plug or
     # knot (a pull starting against a settled cable reads 1.5–3 N in the simulator, so no lower)
@@ -88,19 +120,30 @@ class IsolationConfig:
     deposit_xy_m: tuple[float, float] = (0.4, 0.0)  # ours: put the knot down in the middle of the workspace
     deposit_z_m: float = 0.03
     sweep_m: float = 0.25  # ours: the other arm drags the slack this far aside
+    puller_gap_m: float = 0.15  # ours: the pulling arm stays this far behind the knot while it is laid down
+    sweep_tries: int = 3  # ours: a sweep the arm cannot make is shortened in this many steps
     speed_mps: float = 0.2
 
 
 @dataclass(frozen=True)
 class DualCageConfig:
-    separation_m: float = 1.0  # paper: ~1 m, as far as kinematics allow
-    min_separation_m: float = 0.4  # ours: below this the pull is not worth making
+    separation_m: float = 1.0  # paper: pull the cages ~1 m apart, as far as kinematics allow
+    min_separation_m: float = 0.4  # ours: a pull shorter than this is not worth making
     wiggles: int = 15  # paper
     wiggle_rad: float = 0.2  # paper
     lift_m: float = 0.05  # ours (code: z 0.15)
     speed_mps: float = 0.05  # paper: "slowly"
     force_limit_n: float = 3.0  # ours, as for tracing: above free sliding, below a jam
-    reach_x_m: tuple[float, float] = (0.2, 0.55)  # ours: where the gate accepts both arms at table height
+    separation_step_m: float = 0.05  # ours: a pull the arms cannot make is shortened by this until they can
+    min_sideways: float = 0.5  # ours: the pull line's y component at least this, so each arm stays on its side
+
+
+@dataclass(frozen=True)
+class ReleaseConfig:
+    """Letting go of the cable between primitives (ours: the paper's code opens, backs off and homes)."""
+
+    lift_m: float = 0.05  # back off upward this far after opening
+    settle_s: float = 0.5  # then hold still while the released cable settles
 
 
 @dataclass(frozen=True)
@@ -121,6 +164,8 @@ class SGTMConfig:
     tracing: TracingConfig = field(default_factory=TracingConfig)
     isolation: IsolationConfig = field(default_factory=IsolationConfig)
     dual_cage: DualCageConfig = field(default_factory=DualCageConfig)
+    release: ReleaseConfig = field(default_factory=ReleaseConfig)
     caps: TimeCaps = field(default_factory=TimeCaps)
     max_consecutive_faults: int = 3  # ours: then the trial ends with failure mode F
+    max_idle_decisions: int = 3  # ours: frames in a row on which no plan could be made end the trial ("stalled")
     free_speed_mps: float = 0.3  # ours: moves without cable tension (code default 0.6 m/s)

@@ -5,19 +5,21 @@ from __future__ import annotations
 import asyncio
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
+from typing import Literal, TypeVar
 
 import numpy as np
 
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
 from server.robot.types import Observation
 from server.sgtm.config import SGTMConfig
-from server.sgtm.events import Captured, Perceived, _Event
+from server.sgtm.events import Captured, TrialEvent
 from server.vision.backends.base import PerceptionBackend
 from server.vision.frame import CameraModel, Frame
-from server.vision.percept import Percept
 
-Emit = Callable[[_Event, Observation | None], Awaitable[None]]
+Emit = Callable[[TrialEvent, Observation | None], Awaitable[None]]
+T = TypeVar("T")
+ComputeKind = Literal["perception", "planning"]
 
 
 def frame_of(obs: Observation, truth: dict | None = None) -> Frame:
@@ -58,19 +60,32 @@ class CancelPoints:
 
 
 @dataclass
+class TimeBooks:
+    """Where the trial clock went besides robot motion: perception and planning compute, camera exposures (s)."""
+
+    perception_s: float = 0.0
+    planning_s: float = 0.0
+    capture_s: float = 0.0
+
+    def copy(self) -> TimeBooks:
+        return replace(self)
+
+    def since(self, earlier: TimeBooks) -> TimeBooks:
+        return TimeBooks(**{f.name: getattr(self, f.name) - getattr(earlier, f.name) for f in fields(self)})
+
+
+@dataclass
 class TrialContext:
     robot: BimanualRobot
     camera: DepthCamera
     perception: PerceptionBackend
     cfg: SGTMConfig
     emit: Emit
-    rng: np.random.Generator
     deadline_s: float
     truth: GroundTruth | None = None
     cable_radius_m: float = 0.0025
-    needs_truth: bool = False  # the oracle backend reads the simulator's labels
     cancel: asyncio.Event = field(default_factory=asyncio.Event)
-    compute_s: float = 0.0  # perception compute so far (part of the trial clock)
+    books: TimeBooks = field(default_factory=TimeBooks)
 
     async def clock(self) -> float:
         return (await self.robot.state()).time_s
@@ -82,28 +97,27 @@ class TrialContext:
         if await self.clock() >= self.deadline_s:
             raise TrialTimeout()
 
-    async def compute(self, fn: Callable[[], object]) -> tuple[object, float]:
-        """Run perception off the event loop; its compute time passes on the robot's clock too (a simulated
-        robot books it without stepping physics, so a seeded trial repeats exactly whatever the machine's
-        speed)."""
+    async def compute(self, fn: Callable[[], T], kind: ComputeKind = "perception") -> tuple[T, float]:
+        """Run perception or planning off the event loop; its compute time passes on the robot's clock too (a
+        simulated robot books it without stepping physics, so a seeded trial repeats exactly whatever the
+        machine's speed)."""
         t0 = time.perf_counter()
         out = await asyncio.to_thread(fn)
         dt = time.perf_counter() - t0
-        self.compute_s += dt
+        if kind == "perception":
+            self.books.perception_s += dt
+        else:
+            self.books.planning_s += dt
         if not self.robot.realtime:
             self.robot.add_idle_time(dt)
         return out, dt
 
     async def observe(self, purpose: str) -> tuple[Frame, Observation]:
         """Capture a frame (the robot must be still) and record it."""
+        t0 = await self.clock()
         obs = await self.camera.capture()
-        truth = self.truth.labels(obs) if self.needs_truth and self.truth is not None else None
+        self.books.capture_s += await self.clock() - t0
+        needs = self.perception.needs_ground_truth and self.truth is not None
+        truth = self.truth.labels(obs) if needs else None
         await self.emit(Captured(frame_id=obs.frame_id, purpose=purpose), obs)
         return frame_of(obs, truth), obs
-
-    async def perceive(self, frame: Frame, frame_id: int) -> Percept:
-        percept, dt = await self.compute(lambda: self.perception.perceive(frame))
-        assert isinstance(percept, Percept)
-        await self.emit(Perceived(frame_id=frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
-                                  knots=[k.to_dict() for k in percept.knots], compute_s=round(dt, 4)), None)
-        return percept

@@ -7,25 +7,25 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, Field, TypeAdapter
 
 
-class _Event(BaseModel):
+class TrialEvent(BaseModel):
     seq: int = 0  # numbered per trial by the runner, from 0
     t: float = 0.0  # trial clock (s): robot time including perception compute
 
 
-class TrialStarted(_Event):
+class TrialStarted(TrialEvent):
     type: Literal["trial_started"] = "trial_started"
     config: dict[str, Any]
     start_state: dict[str, Any] = Field(default_factory=dict)
     cap_s: float
 
 
-class Captured(_Event):
+class Captured(TrialEvent):
     type: Literal["captured"] = "captured"
     frame_id: int
     purpose: str  # "perceive" (between actions) or "stop_condition" (during physical tracing)
 
 
-class Perceived(_Event):
+class Perceived(TrialEvent):
     type: Literal["perceived"] = "perceived"
     frame_id: int
     endpoints: list[dict[str, Any]]
@@ -34,7 +34,7 @@ class Perceived(_Event):
     traces: list[dict[str, Any]] = Field(default_factory=list)
 
 
-class StopChecked(_Event):
+class StopChecked(TrialEvent):
     type: Literal["stop_checked"] = "stop_checked"
     frame_id: int
     segment: int
@@ -45,24 +45,40 @@ class StopChecked(_Event):
     crop: dict[str, list[list[float]]] = Field(default_factory=dict)
 
 
-class ActionStarted(_Event):
+class ActionStarted(TrialEvent):
     type: Literal["action_started"] = "action_started"
     index: int
     primitive: str
     params: dict[str, Any]
     reason: str = ""
+    # A recovery move: the cause of the failure it answers (no_grasp | unreachable | grasp_missed | fault | other)
+    recovery: str | None = None
 
 
-class ActionFinished(_Event):
+class PlanRefused(TrialEvent):
+    """A primitive the policy chose was refused while planning (no grasp, or out of the arms' reach): the robot did
+    not move, and the policy chooses again on the same frame. Not an action."""
+
+    type: Literal["plan_refused"] = "plan_refused"
+    primitive: str
+    params: dict[str, Any]
+    outcome: str  # no_grasp | unreachable
+    detail: str = ""
+
+
+class ActionFinished(TrialEvent):
     type: Literal["action_finished"] = "action_finished"
     index: int
     primitive: str
     outcome: str
     duration_s: float
     detail: dict[str, Any] = Field(default_factory=dict)
+    # The trial clock since the previous action ended (the capture and perception that chose this action, then
+    # the action itself), split into robot motion, camera exposures, perception and planning compute (s)
+    timing: dict[str, float] = Field(default_factory=dict)
 
 
-class Fault(_Event):
+class Fault(TrialEvent):
     type: Literal["fault"] = "fault"
     kind: str
     detail: str
@@ -70,7 +86,7 @@ class Fault(_Event):
     failure_mode: str = "F"
 
 
-class GroundTruth(_Event):
+class GroundTruth(TrialEvent):
     type: Literal["ground_truth"] = "ground_truth"
     after_action: int  # -1 for the start state
     knot_type: str
@@ -82,7 +98,7 @@ class GroundTruth(_Event):
     fell_off_table: bool = False
 
 
-class TrialFinished(_Event):
+class TrialFinished(TrialEvent):
     type: Literal["trial_finished"] = "trial_finished"
     reason: str  # terminated | time_cap | faults | cable_lost | cancelled
     result: dict[str, Any]
@@ -90,8 +106,8 @@ class TrialFinished(_Event):
 
 
 Event = Annotated[
-    TrialStarted | Captured | Perceived | StopChecked | ActionStarted | ActionFinished | Fault | GroundTruth
-    | TrialFinished,
+    TrialStarted | Captured | Perceived | StopChecked | ActionStarted | PlanRefused | ActionFinished | Fault
+    | GroundTruth | TrialFinished,
     Field(discriminator="type"),
 ]
 EVENTS: TypeAdapter[Event] = TypeAdapter(Event)

@@ -27,7 +27,7 @@ from server.sgtm.events import (
     GroundTruth,
     Perceived,
     StopChecked,
-    _Event,
+    TrialEvent,
 )
 from server.sgtm.metrics import TrialResult
 
@@ -48,14 +48,14 @@ def _overlap(truth_box: Sequence[float], det: Sequence[float]) -> float:
     return ix * iy / area
 
 
-def _truth_before(events: Sequence[_Event], i: int) -> GroundTruth | None:
+def _truth_before(events: Sequence[TrialEvent], i: int) -> GroundTruth | None:
     for e in reversed(events[:i]):
         if isinstance(e, GroundTruth):
             return e
     return None
 
 
-def rule_a(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_a(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     truth = [e for e in events if isinstance(e, GroundTruth)]
     if not truth or truth[-1].untangled:
         return False
@@ -74,12 +74,12 @@ def rule_a(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -
     return True
 
 
-def rule_b(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_b(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     return any(isinstance(e, GroundTruth) and (e.fell_off_table or e.fraction_in_workspace < 1 - rules.b_outside)
                for e in events)
 
 
-def rule_c(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_c(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     if result.reason != "time_cap":
         return False
     false_knots = 0
@@ -95,7 +95,7 @@ def _interval_length(g: GroundTruth) -> float:
     return min((float(b) - float(a) for a, b, _ in g.intervals), default=0.0)
 
 
-def rule_d(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_d(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     for i, e in enumerate(events):
         if not (isinstance(e, ActionFinished) and e.primitive == "physical_trace" and e.outcome != "knot_found"):
             continue
@@ -110,18 +110,18 @@ def rule_d(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -
     return False
 
 
-def rule_e(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_e(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     return result.reason == "time_cap" and result.untangled_at_end
 
 
-def rule_f(events: Sequence[_Event], result: TrialResult, rules: FailureRules) -> bool:
+def rule_f(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
     return not result.termination_correct and any(isinstance(e, Fault) for e in events)
 
 
 RULES = {"A": rule_a, "B": rule_b, "C": rule_c, "D": rule_d, "E": rule_e, "F": rule_f}
 
 
-def classify(events: Sequence[_Event], result: TrialResult, rules: FailureRules | None = None) -> list[str]:
+def classify(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules | None = None) -> list[str]:
     """The failure modes a finished trial shows (none for a verified success)."""
     rules = rules or FailureRules()
     if result.termination_correct:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -18,7 +18,11 @@ from server.vision.frame import Frame
 
 
 class NoGrasp(RuntimeError):
-    """No graspable cable point near the request."""
+    """No graspable cable point near the request, or (``unreachable``) none the arms can reach."""
+
+    def __init__(self, message: str, unreachable: bool = False) -> None:
+        super().__init__(message)
+        self.unreachable = unreachable
 
 
 @dataclass(frozen=True)
@@ -28,6 +32,10 @@ class Grasp:
     yaw: float  # wrist angle that puts the jaw passage along the cable
     axis: np.ndarray  # (3,) unit cable direction at the grasp
     clear: bool  # no foreign strand inside the clearance radius
+
+    def turned(self) -> Grasp:
+        """The same grasp with the wrist half a turn round: the jaws are symmetric, the arm's joints are not."""
+        return replace(self, yaw=self.yaw + math.pi)
 
     def to_dict(self) -> dict:
         return {"px": [round(float(self.px[0]), 1), round(float(self.px[1]), 1)],
@@ -63,14 +71,15 @@ def strand_pixels(frame: Frame, valid: np.ndarray, seed: tuple[int, int], radius
     return np.column_stack([vs + r0, us + c0])
 
 
-def plan_grasp(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspConfig,
-               avoid: Sequence[np.ndarray] = (), cable_radius_m: float = 0.0025,
-               max_px: float = 25.0, keep_off_px: Sequence[Sequence[float]] = ()) -> Grasp:
-    """Best grasp near pixel ``px``: candidates on the same strand (no crossing in between) within
+def grasp_candidates(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspConfig,
+                     avoid: Sequence[np.ndarray] = (), cable_radius_m: float = 0.0025,
+                     max_px: float | None = None, keep_off_px: Sequence[Sequence[float]] = ()) -> list[Grasp]:
+    """Grasps near pixel ``px``, best first: candidates on the same strand (no crossing in between) within
     ``cfg.search_m``, scored by foreign strands inside the jaws' clearance, then by distance from the request.
     ``avoid`` are points the jaws must keep ``min_gripper_gap_m`` from (the other gripper); ``keep_off_px``
     pixels (detected endpoints, whose plugs the jaws cannot close on) keep ``plug_clearance_m``. Raises
-    ``NoGrasp``."""
+    ``NoGrasp`` when there is none."""
+    max_px = cfg.max_px if max_px is None else max_px
     valid = mask & (frame.depth > 0)
     vs, us = np.nonzero(valid)
     if len(us) == 0:
@@ -95,29 +104,35 @@ def plan_grasp(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspCo
     if len(keep):
         off = np.hypot(strand[cand, 1, None] - keep[None, :, 0], strand[cand, 0, None] - keep[None, :, 1])
         cand = cand[off.min(axis=1) >= plug_px]
-    cand = cand[np.argsort(d_anchor[cand])][::3]
-    best: tuple[float, Grasp] | None = None
+    cand = cand[np.argsort(d_anchor[cand])][:: cfg.candidate_stride]
+    scored: list[tuple[float, Grasp]] = []
     for i in cand:
         q = s_pts[i]
         if any(np.linalg.norm(q[:2] - np.asarray(a)[:2]) < cfg.min_gripper_gap_m for a in avoid):
             continue
         hood = s_pts[np.linalg.norm(s_pts[:, :2] - q[:2], axis=1) < cfg.neighbourhood_m]
-        if len(hood) < 5:
+        if len(hood) < cfg.min_axis_points:
             continue
         centred = hood - hood.mean(axis=0)
         axis = np.linalg.svd(centred[:, :2], full_matrices=False)[2][0]
         # Points within the clearance that are not on this strand: off the local axis, or at another height.
         ring = pts_l[np.linalg.norm(pts_l[:, :2] - q[:2], axis=1) < cfg.clearance_m] - q
         off_axis = np.abs(ring[:, 0] * axis[1] - ring[:, 1] * axis[0])
-        foreign = int(np.count_nonzero((off_axis > 2.5 * cable_radius_m) | (np.abs(ring[:, 2]) > 2 * cable_radius_m)))
+        foreign = int(np.count_nonzero((off_axis > cfg.off_axis_radii * cable_radius_m)
+                                       | (np.abs(ring[:, 2]) > cfg.off_height_radii * cable_radius_m)))
         score = foreign + d_anchor[i] / cfg.search_m
         axis3 = np.array([axis[0], axis[1], 0.0])
-        g = Grasp((float(strand[i, 1]), float(strand[i, 0])),
-                  q - np.array([0, 0, cable_radius_m + cfg.grasp_depth_m]), jaw_yaw(axis3), axis3, foreign == 0)
-        if best is None or score < best[0]:
-            best = (score, g)
-        if foreign == 0 and d_anchor[i] < 0.5 * cfg.search_m:
-            break
-    if best is None:
+        scored.append((score, Grasp((float(strand[i, 1]), float(strand[i, 0])),
+                                    q - np.array([0, 0, cable_radius_m + cfg.grasp_depth_m]), jaw_yaw(axis3), axis3,
+                                    foreign == 0)))
+    if not scored:
         raise NoGrasp(f"no grasp near ({px[0]:.0f}, {px[1]:.0f}) clear of the other gripper and the plugs")
-    return best[1]
+    scored.sort(key=lambda sg: sg[0])
+    return [g for _, g in scored]
+
+
+def plan_grasp(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspConfig,
+               avoid: Sequence[np.ndarray] = (), cable_radius_m: float = 0.0025,
+               max_px: float | None = None, keep_off_px: Sequence[Sequence[float]] = ()) -> Grasp:
+    """The best of ``grasp_candidates``. Raises ``NoGrasp``."""
+    return grasp_candidates(frame, mask, px, cfg, avoid, cable_radius_m, max_px, keep_off_px)[0]

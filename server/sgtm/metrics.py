@@ -6,7 +6,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
-from server.sgtm.events import ActionStarted, GroundTruth, TrialFinished, _Event
+from server.sgtm.action_mix import action_mix
+from server.sgtm.events import ActionStarted, GroundTruth, TrialEvent, TrialFinished
 
 
 @dataclass
@@ -27,6 +28,8 @@ class TrialResult:
     wall_s: float = 0.0
     reason: str = ""
     failure_modes: list[str] = field(default_factory=list)
+    action_mix: dict = field(default_factory=dict)  # where the actions and the trial time went (action_mix.py)
+    wall_profile: dict = field(default_factory=dict)  # where the wall-clock time went (simulated trials)
 
     @property
     def sim_rtf(self) -> float:
@@ -42,7 +45,7 @@ class TrialResult:
         return d
 
 
-def compute(events: Sequence[_Event], tier: int, reason: str, wall_s: float) -> TrialResult:
+def compute(events: Sequence[TrialEvent], tier: int, reason: str, wall_s: float) -> TrialResult:
     """Score one trial from its events (the ground-truth snapshots are the simulator's side channel)."""
     truth = [e for e in events if isinstance(e, GroundTruth)]
     if not truth:
@@ -64,7 +67,8 @@ def compute(events: Sequence[_Event], tier: int, reason: str, wall_s: float) -> 
         actions=sum(isinstance(e, ActionStarted) for e in events),
         time_to_untangle_s=first_untangled, time_to_terminate_s=end_t if terminated else None,
         knots_initial=n0, knots_untangled=max(0, n0 - min(g.n_knots for g in truth)),
-        time_to_untangle_knots_s=k_times, duration_s=end_t, wall_s=wall_s, reason=reason)
+        time_to_untangle_knots_s=k_times, duration_s=end_t, wall_s=wall_s, reason=reason,
+        action_mix=action_mix(events))
 
 
 # ------------------------------------------------------------------ aggregates

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from server.robot.types import Observation
-from server.sgtm.events import _Event
+from server.sgtm.events import TrialEvent
 
 
 def depth_png(depth: np.ndarray) -> np.ndarray:
@@ -39,7 +39,7 @@ class TrialRecorder:
             (self.out / "camera.json").write_text(json.dumps(cam, indent=1))
             self._camera_written = True
 
-    async def __call__(self, event: _Event, obs: Observation | None) -> None:
+    async def __call__(self, event: TrialEvent, obs: Observation | None) -> None:
         if obs is not None:
             await asyncio.to_thread(self._write_frame, obs)
         self._events.write(event.model_dump_json() + "\n")

@@ -8,15 +8,15 @@ from pathlib import Path
 
 from server.robot.sim_session import build_sim_session
 from server.sgtm.config import SGTMConfig
-from server.sgtm.events import _Event
+from server.sgtm.events import TrialEvent
 from server.sgtm.recording import TrialRecorder
-from server.sgtm.trial import Sink, TrialRun, TrialSpec, run_trial
+from server.sgtm.trial import Sink, TrialLoop, TrialRun, TrialSpec
 from server.vision.backends import make
 from server.viz.snapshot import SceneFeed, SceneUpdate
 
 
 async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: Path | None = None,
-                        on_event: Callable[[_Event], None] | None = None,
+                        on_event: Callable[[TrialEvent], None] | None = None,
                         on_scene: Callable[[SceneUpdate], None] | None = None,
                         cancel: asyncio.Event | None = None) -> TrialRun:
     """Generate the (tier, seed) start state, run the trial on it, and optionally record it to ``out``.
@@ -30,7 +30,7 @@ async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: 
     recorder = TrialRecorder(out) if out is not None else None
     feed = SceneFeed(session.robot, session.truth) if on_scene is not None else None
 
-    async def sink(ev: _Event, obs) -> None:
+    async def sink(ev: TrialEvent, obs) -> None:
         if recorder is not None:
             await recorder(ev, obs)
         if on_event is not None:
@@ -39,11 +39,9 @@ async def run_sim_trial(spec: TrialSpec, *, cfg: SGTMConfig | None = None, out: 
             await feed.send(ev, obs, on_scene)
 
     try:
-        return await run_trial(session.robot, session.camera, perception, spec.policy, tier=spec.tier, cfg=cfg,
-                               sink=sink if (recorder or on_event or feed) else None, truth=session.truth,
-                               seed=spec.seed,
-                               config=spec.to_dict(), start_state=session.start_state, cap_s=spec.time_cap_s,
-                               cancel=cancel, cable_radius_m=session.cable_radius_m)
+        loop = TrialLoop(spec, session, cfg=cfg, perception=perception,
+                         sink=sink if (recorder or on_event or feed) else None, cancel=cancel)
+        return await loop.run()
     finally:
         session.close()
         if recorder is not None:

@@ -1,8 +1,9 @@
-"""One SGTM trial: capture → perceive → the policy picks a primitive → the primitive drives the robot → events,
-until the policy terminates, the time cap passes, faults pile up, or the trial is cancelled.
+"""One SGTM trial: capture → perceive → the policy picks a primitive → it is planned → the robot executes it →
+events, until the policy terminates, the time cap passes, faults pile up, nothing can be done, or the trial is
+cancelled.
 
-The same loop runs on the simulator and on hardware; the ground-truth side channel, when given, adds a
-``GroundTruth`` snapshot after every action for scoring and never reaches the policy.
+The same loop runs on the simulator and on hardware; the session's ground-truth side channel, when there is one,
+adds a ``GroundTruth`` snapshot after every action for scoring and never reaches the policy.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import asyncio
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -18,25 +20,28 @@ from server.robot.faults import RobotFault
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
 from server.robot.types import Observation
 from server.sgtm.config import SGTMConfig
-from server.sgtm.context import CancelPoints, TrialCancelled, TrialContext, TrialTimeout
+from server.sgtm.context import CancelPoints, TimeBooks, TrialCancelled, TrialContext, TrialTimeout
 from server.sgtm.events import (
     ActionFinished,
     ActionStarted,
     Fault,
     Perceived,
+    PlanRefused,
+    TrialEvent,
     TrialFinished,
     TrialStarted,
-    _Event,
 )
 from server.sgtm.events import GroundTruth as GroundTruthEvent
 from server.sgtm.failures import classify
 from server.sgtm.metrics import TrialResult, compute
-from server.sgtm.policy import Policy, PolicyInput, make_policy
-from server.sgtm.primitives import PRIMITIVES, NoGrasp, Outcome, PrimitiveOutcome, Scene, release_all
+from server.sgtm.policy import Decision, Policy, PolicyInput, make_policy
+from server.sgtm.primitives import PRIMITIVES, NoGrasp, Outcome, PrimitiveOutcome, Scene, plan_primitive
 from server.vision import tracing
+from server.vision.backends import make as make_perception
 from server.vision.backends.base import PerceptionBackend
+from server.vision.frame import Frame
 
-Sink = Callable[[_Event, Observation | None], Awaitable[None]]
+Sink = Callable[[TrialEvent, Observation | None], Awaitable[None]]
 
 
 @dataclass(frozen=True)
@@ -58,17 +63,30 @@ class TrialSpec:
         return asdict(self)
 
 
+class TrialSession(Protocol):
+    """The backends one trial runs on: a simulated session, or the robot's drivers."""
+
+    robot: BimanualRobot
+    camera: DepthCamera
+    truth: GroundTruth | None  # the simulator's side channel; None on hardware
+    start_state: dict
+    cable_radius_m: float
+    # Optional: ``wall_profile() -> dict`` (where a simulation's wall-clock time went), added to the result.
+
+
 @dataclass
 class TrialRun:
     result: TrialResult
-    events: list[_Event] = field(default_factory=list)
+    events: list[TrialEvent] = field(default_factory=list)
 
 
-def _scene_inputs(perception: PerceptionBackend, frame) -> tuple:
+def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 4
+                 ) -> tuple:
+    """Percept, cable mask, visual traces from the endpoints and a thinned list of cable pixels."""
     percept = perception.perceive(frame)
     mask = perception.mask(frame)
     traces = []
-    for ep in percept.endpoints[:4]:
+    for ep in percept.endpoints[:max_traces]:
         try:
             traces.append(tracing.trace(mask, ep.px, perception.cfg.tracing))
         except ValueError:
@@ -78,127 +96,188 @@ def _scene_inputs(perception: PerceptionBackend, frame) -> tuple:
     return percept, mask, traces, cable_px
 
 
-async def run_trial(robot: BimanualRobot, camera: DepthCamera, perception: PerceptionBackend,
-                    policy: Policy | str = "sgtm1", *, tier: int, cfg: SGTMConfig | None = None,
-                    sink: Sink | None = None, truth: GroundTruth | None = None, seed: int = 0,
-                    config: dict | None = None, start_state: dict | None = None, cap_s: float | None = None,
-                    cancel: asyncio.Event | None = None, cable_radius_m: float = 0.0025) -> TrialRun:
-    """Run one trial on the given backends and return its scored result and full event list."""
-    cfg = cfg or SGTMConfig()
-    rng = np.random.default_rng([seed, 1001])
-    pol = make_policy(policy, rng) if isinstance(policy, str) else policy
-    cap = cap_s if cap_s is not None else cfg.caps.for_tier(tier)
-    events: list[_Event] = []
-    t0 = (await robot.state()).time_s
+class TrialLoop:
+    """Runs one trial of ``spec`` on ``session`` and returns its scored result and full event list."""
 
-    async def emit(ev: _Event, obs: Observation | None = None) -> None:
-        ev.seq = len(events)
-        ev.t = round(float((await robot.state()).time_s - t0), 3)
-        events.append(ev)
-        if sink is not None:
-            await sink(ev, obs)
+    def __init__(self, spec: TrialSpec, session: TrialSession, *, cfg: SGTMConfig | None = None,
+                 perception: PerceptionBackend | None = None, policy: Policy | None = None,
+                 sink: Sink | None = None, cancel: asyncio.Event | None = None) -> None:
+        self.spec = spec
+        self.session = session
+        self.cfg = cfg or SGTMConfig()
+        self.perception = perception or make_perception(spec.perception)
+        if self.perception.needs_ground_truth and session.truth is None:
+            raise ValueError(f"the {self.perception.name!r} perception backend needs the simulator's ground truth")
+        self.policy = policy or make_policy(spec.policy, np.random.default_rng([spec.seed, 1001]))
+        self.sink = sink
+        self.cancel = cancel or asyncio.Event()
+        self.robot = session.robot
+        self.truth = session.truth
+        self.events: list[TrialEvent] = []
+        self.cap_s = spec.time_cap_s if spec.time_cap_s is not None else self.cfg.caps.for_tier(spec.tier)
+        self._t0 = 0.0
+        self.ctx: TrialContext | None = None
 
-    async def snapshot(after: int) -> None:
-        if truth is not None:
-            s = await asyncio.to_thread(truth.snapshot)
-            await emit(GroundTruthEvent(after_action=after, knot_type=s["knot_type"], n_knots=s["n_knots"],
-                                        intervals=[list(i) for i in s["intervals"]], untangled=s["untangled"],
-                                        knot_boxes_px=s["knot_boxes_px"],
-                                        fraction_in_workspace=s["fraction_in_workspace"],
-                                        fell_off_table=s["fell_off_table"]))
+    # ------------------------------------------------------------- events
+    async def _clock(self) -> float:
+        return (await self.robot.state()).time_s
 
-    cancel = cancel or asyncio.Event()
-    ctx = TrialContext(CancelPoints(robot, cancel), camera, perception, cfg, emit, rng, deadline_s=t0 + cap,
-                       truth=truth, cable_radius_m=cable_radius_m, needs_truth=perception.name == "oracle",
-                       cancel=cancel)
-    wall0 = time.perf_counter()
-    await emit(TrialStarted(config={**(config or {}), "policy": pol.name, "perception": perception.name,
-                                    "tier": tier}, start_state=start_state or {}, cap_s=cap))
-    await snapshot(-1)
-    reason = "time_cap"
-    index = 0
-    faults_in_row = 0
-    try:
-        while True:
-            await ctx.check_time()
-            inp, scene = None, None
-            if pol.needs_observation():
-                frame, obs = await ctx.observe("perceive")
-                (percept, mask, traces, cable_px), dt = await ctx.compute(
-                    lambda f=frame: _scene_inputs(perception, f))
-                await emit(Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
-                                     knots=[k.to_dict() for k in percept.knots], compute_s=round(dt, 4),
-                                     traces=[t.to_dict() if t is not None else {} for t in traces]))
-                scene = Scene(frame, mask, tuple(e.px for e in percept.endpoints))
-                inp = PolicyInput(percept, traces, cable_px)
-                if len(cable_px) == 0:
-                    reason = "cable_lost"
-                    break
-            decision = pol.decide(inp)
-            if decision.terminate:
-                reason = "terminated"
-                break
-            if decision.primitive is None:
-                continue
-            params = decision.params
-            await emit(ActionStarted(index=index, primitive=decision.primitive,
-                                     params=params.to_dict() if hasattr(params, "to_dict") else {},
-                                     reason=decision.reason))
-            t_action = (await robot.state()).time_s
-            timed_out = False
+    async def emit(self, ev: TrialEvent, obs: Observation | None = None) -> None:
+        ev.seq = len(self.events)
+        ev.t = round(float(await self._clock() - self._t0), 3)
+        self.events.append(ev)
+        if self.sink is not None:
+            await self.sink(ev, obs)
+
+    async def _snapshot(self, after: int) -> None:
+        if self.truth is None:
+            return
+        s = await asyncio.to_thread(self.truth.snapshot)
+        await self.emit(GroundTruthEvent(after_action=after, knot_type=s["knot_type"], n_knots=s["n_knots"],
+                                         intervals=[list(i) for i in s["intervals"]], untangled=s["untangled"],
+                                         knot_boxes_px=s["knot_boxes_px"],
+                                         fraction_in_workspace=s["fraction_in_workspace"],
+                                         fell_off_table=s["fell_off_table"]))
+
+    # --------------------------------------------------------------- loop
+    async def _look(self, ctx: TrialContext) -> tuple[Scene, PolicyInput]:
+        frame, obs = await ctx.observe("perceive")
+        (percept, mask, traces, cable_px), dt = await ctx.compute(
+            lambda f=frame: scene_inputs(self.perception, f))
+        await self.emit(Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
+                                  knots=[k.to_dict() for k in percept.knots], compute_s=round(dt, 4),
+                                  traces=[t.to_dict() if t is not None else {} for t in traces]))
+        return Scene(frame, mask, tuple(e.px for e in percept.endpoints)), PolicyInput(percept, traces, cable_px)
+
+    async def _execute(self, ctx: TrialContext, decision: Decision, plan, index: int) -> tuple[PrimitiveOutcome,
+                                                                                                   bool]:
+        """Run a planned primitive; returns its outcome and whether a robot fault happened."""
+        prim = decision.primitive
+        assert prim is not None
+        t_action = await self._clock()
+        try:
+            return await PRIMITIVES[prim].execute(ctx, plan), False
+        except RobotFault as f:
+            await self.emit(Fault(kind=type(f).__name__, detail=str(f), primitive=prim))
             try:
-                outcome = await PRIMITIVES[decision.primitive](ctx, scene, params)
-                faults_in_row = 0
-            except RobotFault as f:
-                faults_in_row += 1
-                outcome = PrimitiveOutcome(Outcome.FAULT, {"fault": type(f).__name__, "message": str(f)})
-                await emit(Fault(kind=type(f).__name__, detail=str(f), primitive=decision.primitive))
-                try:
-                    await robot.reset()
-                except RobotFault as again:
-                    await emit(Fault(kind=type(again).__name__, detail=f"reset failed: {again}",
-                                     primitive=decision.primitive))
-                    faults_in_row = cfg.max_consecutive_faults
-            except NoGrasp as e:
-                outcome = PrimitiveOutcome(Outcome.NO_GRASP, {"message": str(e)})
-                await release_all(ctx)
-            except TrialTimeout:
-                outcome = PrimitiveOutcome(Outcome.TIMEOUT)
-                timed_out = True
-            except TrialCancelled:
-                await emit(ActionFinished(index=index, primitive=decision.primitive,
-                                          outcome=Outcome.CANCELLED.value,
-                                          duration_s=round((await robot.state()).time_s - t_action, 3)))
-                raise
-            await emit(ActionFinished(index=index, primitive=decision.primitive, outcome=outcome.status.value,
-                                      duration_s=round((await robot.state()).time_s - t_action, 3),
-                                      detail=outcome.detail))
-            pol.observe(decision.primitive, outcome)
-            await snapshot(index)
-            index += 1
-            if timed_out:
-                break
-            if faults_in_row >= cfg.max_consecutive_faults:
-                reason = "faults"
-                break
-    except TrialTimeout:
+                await self.robot.reset()
+            except RobotFault as again:
+                await self.emit(Fault(kind=type(again).__name__, detail=f"reset failed: {again}", primitive=prim))
+                raise _ResetFailed() from again
+            return PrimitiveOutcome(Outcome.FAULT, {"fault": type(f).__name__, "message": str(f)}), True
+        except TrialTimeout:
+            return PrimitiveOutcome(Outcome.TIMEOUT), False
+        except TrialCancelled:
+            await self.emit(ActionFinished(index=index, primitive=prim, outcome=Outcome.CANCELLED.value,
+                                           duration_s=round(await self._clock() - t_action, 3)))
+            raise
+
+    async def run(self) -> TrialRun:
+        cfg = self.cfg
+        self._t0 = await self._clock()
+        ctx = TrialContext(CancelPoints(self.robot, self.cancel), self.session.camera, self.perception, cfg,
+                           self.emit, deadline_s=self._t0 + self.cap_s, truth=self.truth,
+                           cable_radius_m=self.session.cable_radius_m, cancel=self.cancel)
+        self.ctx = ctx
+        pol = self.policy
+        wall0 = time.perf_counter()
+        await self.emit(TrialStarted(config={**self.spec.to_dict(), "policy": pol.name,
+                                             "perception": self.perception.name, "tier": self.spec.tier},
+                                     start_state=self.session.start_state or {}, cap_s=self.cap_s))
+        await self._snapshot(-1)
         reason = "time_cap"
-    except TrialCancelled:
-        reason = "cancelled"
-    finally:
-        await robot.stop()
-    wall = time.perf_counter() - wall0
-    finish = TrialFinished(reason=reason, result={}, safe_stop=True)
-    await _append_final(events, finish, robot, t0)
-    result = compute(events, tier, reason, wall)
-    result.failure_modes = classify(events, result) if truth is not None else []
-    finish.result = result.to_dict()
-    if sink is not None:
-        await sink(finish, None)
-    return TrialRun(result, events)
+        index = 0
+        faults_in_row = 0
+        idle = 0
+        try:
+            while True:
+                await ctx.check_time()
+                t_cycle, books0 = await self._clock(), ctx.books.copy()
+                inp, scene = None, None
+                if pol.needs_observation():
+                    scene, inp = await self._look(ctx)
+                    if len(inp.cable_px) == 0:
+                        reason = "cable_lost"
+                        break
+                decision, plan = await self._choose(ctx, scene, inp)
+                if decision.terminate:
+                    reason = "terminated"
+                    break
+                if plan is None:
+                    idle += 1
+                    if idle >= cfg.max_idle_decisions:
+                        reason = "stalled"  # nothing the arms can do on several frames in a row
+                        break
+                    continue
+                idle = 0
+                await self.emit(ActionStarted(index=index, primitive=decision.primitive,
+                                              params=decision.params.to_dict(), reason=decision.reason,
+                                              recovery=decision.recovery.value if decision.recovery else None))
+                t_action = await self._clock()
+                outcome, faulted = await self._execute(ctx, decision, plan, index)
+                faults_in_row = faults_in_row + 1 if faulted else 0
+                now = await self._clock()
+                await self.emit(ActionFinished(index=index, primitive=decision.primitive,
+                                               outcome=outcome.status.value,
+                                               duration_s=round(now - t_action, 3), detail=outcome.detail,
+                                               timing=_timing(now - t_cycle, ctx.books.since(books0))))
+                pol.observe(decision.primitive, outcome)
+                await self._snapshot(index)
+                index += 1
+                if outcome.status is Outcome.TIMEOUT:
+                    break
+                if faults_in_row >= cfg.max_consecutive_faults:
+                    reason = "faults"
+                    break
+        except TrialTimeout:
+            reason = "time_cap"
+        except TrialCancelled:
+            reason = "cancelled"
+        except _ResetFailed:
+            reason = "faults"
+        finally:
+            await self.robot.stop()
+        wall = time.perf_counter() - wall0
+        finish = TrialFinished(reason=reason, result={}, safe_stop=True)
+        finish.seq = len(self.events)
+        finish.t = round(float(await self._clock() - self._t0), 3)
+        self.events.append(finish)
+        result = compute(self.events, self.spec.tier, reason, wall)
+        result.failure_modes = classify(self.events, result) if self.truth is not None else []
+        profile = getattr(self.session, "wall_profile", None)  # simulated sessions say where the wall time went
+        result.wall_profile = {**(profile() if profile is not None else {}),
+                               "perception_s": round(ctx.books.perception_s, 2),
+                               "planning_s": round(ctx.books.planning_s, 2)}
+        finish.result = result.to_dict()
+        if self.sink is not None:
+            await self.sink(finish, None)
+        return TrialRun(result, self.events)
+
+    async def _choose(self, ctx: TrialContext, scene: Scene | None, inp: PolicyInput | None
+                      ) -> tuple[Decision, object | None]:
+        """The policy's next decision with its plan; refused plans are logged and the policy chooses again on
+        the same frame. Returns (decision, None) when it chose nothing."""
+        while True:
+            decision = self.policy.decide(inp)
+            if decision.terminate or decision.params is None:
+                return decision, None
+            try:
+                return decision, await plan_primitive(ctx, scene, decision.params)
+            except NoGrasp as e:
+                outcome = Outcome.UNREACHABLE if e.unreachable else Outcome.NO_GRASP
+                await self.emit(PlanRefused(primitive=decision.primitive, params=decision.params.to_dict(),
+                                            outcome=outcome.value, detail=str(e)))
+                self.policy.refused(decision, outcome)
 
 
-async def _append_final(events: list[_Event], ev: _Event, robot: BimanualRobot, t0: float) -> None:
-    ev.seq = len(events)
-    ev.t = round(float((await robot.state()).time_s - t0), 3)
-    events.append(ev)
+class _ResetFailed(Exception):
+    """The robot could not be reset after a fault: the trial cannot go on."""
+
+
+def _timing(cycle_s: float, books: TimeBooks) -> dict[str, float]:
+    compute_s = books.perception_s + books.planning_s + books.capture_s
+    return {"robot_s": round(max(cycle_s - compute_s, 0.0), 3), "capture_s": round(books.capture_s, 3),
+            "perception_s": round(books.perception_s, 3), "planning_s": round(books.planning_s, 3)}
+
+
+__all__ = ["Sink", "TrialLoop", "TrialRun", "TrialSession", "TrialSpec", "scene_inputs"]

@@ -24,6 +24,7 @@ class ConnectorConfig:
     radius_m: float
     n_vertices: int
     mass_kg: float
+    housing_width_m: float  # the flat housing's width: lying on it, the plug resists rolling about the cable
 
 
 @dataclass(frozen=True)
@@ -49,8 +50,8 @@ class CableConfig:
     edge_solimp: tuple[float, float, float] = (0.9999, 0.9999, 0.001)
     connectors: tuple[ConnectorConfig, ConnectorConfig] = field(
         default=(
-            ConnectorConfig("usb_a", radius_m=0.0065, n_vertices=2, mass_kg=0.006),
-            ConnectorConfig("micro_usb", radius_m=0.0050, n_vertices=2, mass_kg=0.003),
+            ConnectorConfig("usb_a", radius_m=0.0065, n_vertices=2, mass_kg=0.006, housing_width_m=0.016),
+            ConnectorConfig("micro_usb", radius_m=0.0050, n_vertices=2, mass_kg=0.003, housing_width_m=0.011),
         )
     )
 

@@ -19,6 +19,7 @@ from server.sim.grippers import (
     equality_xml,
     gripper_xml,
 )
+from server.sim.torsion import TorsionConfig, TwistFriction
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,7 @@ class WorldConfig:
     cable: CableConfig = field(default_factory=CableConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     table: TableConfig = field(default_factory=TableConfig)
+    torsion: TorsionConfig = field(default_factory=TorsionConfig)
     timestep_s: float = 0.0025  # with 5 ms contacts: 8/8 loose knots kept when pulled 2.52 m apart (4/8 at 3 ms)
     # Fast cable (a drop, a release from height) tunnels through itself at 3 ms: above this speed the world steps
     # at 1 ms with stiffer self-contact (measured: 8/8 drops from 1.5 m stay unknotted, 3/8 at 3 ms).
@@ -78,6 +80,7 @@ class WorldState:
     steps: int = 0  # the step counter that paces the fast-mode and force checks
     fast: bool = False
     rings: dict[Arm, bool] = field(default_factory=dict)  # closed cage rings (a pinched plug has none)
+    twist_friction: np.ndarray | None = None  # the twist joints' spin friction from the contacts (model data)
 
 
 class GraspError(RuntimeError):
@@ -124,6 +127,7 @@ class World:
         self.model = build_model(self.cfg)
         self.data = mujoco.MjData(self.model)
         self.cable = CableIndex(self.model, self.cfg.cable)
+        self.torsion = TwistFriction(self.model, self.cable, self.cfg.cable, self.cfg.torsion)
         self.grippers = {a: GripperHandle(self.model, a) for a in Arm}
         self.grips: dict[Arm, Grip] = {a: Grip.OPEN for a in Arm}
         self._ring_pos = {a: self.model.geom_pos[h.ring_geoms].copy() for a, h in self.grippers.items()}
@@ -137,6 +141,7 @@ class World:
     def reset(self) -> None:
         """Cable in a flat serpentine on the table, grippers open at home."""
         mujoco.mj_resetData(self.model, self.data)
+        self.model.dof_frictionloss[self.cable.twist_dof_adr] = 0.0
         self._set_fast(False)
         for arm in Arm:
             self._set_grip_raw(arm, Grip.OPEN)
@@ -185,7 +190,8 @@ class World:
             for a, h in self.grippers.items()
         }
         return WorldState(physics=buf, grips=dict(self.grips), pinch_targets=targets, steps=self._steps,
-                          fast=self._fast, rings=dict(self._rings))
+                          fast=self._fast, rings=dict(self._rings),
+                          twist_friction=self.model.dof_frictionloss[self.cable.twist_dof_adr].copy())
 
     def restore_state(self, state: WorldState) -> None:
         for arm, (body, eq_data, joint, twist_data) in state.pinch_targets.items():
@@ -198,6 +204,8 @@ class World:
             self._set_ring(arm, state.rings.get(arm, grip is not Grip.OPEN))
             self.grips[arm] = grip
         mujoco.mj_setState(self.model, self.data, state.physics, self.STATE_SPEC)
+        if state.twist_friction is not None:
+            self.model.dof_frictionloss[self.cable.twist_dof_adr] = state.twist_friction
         self._set_fast(state.fast)
         self._steps = state.steps
         mujoco.mj_forward(self.model, self.data)
@@ -215,6 +223,15 @@ class World:
         """Largest vertex speed component of the cable (m/s)."""
         return float(np.abs(self.data.qvel[self.cable.vel_idx]).max())
 
+    def cable_at_rest(self, speed_mps: float, accel_mps2: float) -> bool:
+        """Whether the cable is still and in equilibrium: every vertex slower than ``speed_mps`` and accelerating
+        less than ``accel_mps2``. Speed alone is not enough: just after the jaws open, a cable that was held up or
+        stretched is still at that instant but not at rest (gravity and its elasticity act on it)."""
+        if self.cable_speed() >= speed_mps:
+            return False
+        mujoco.mj_forward(self.model, self.data)
+        return float(np.abs(self.data.qacc[self.cable.vel_idx]).max()) < accel_mps2
+
     def advance(self, duration_s: float, on_step: Callable[[], bool] | None = None) -> bool:
         """Simulate ``duration_s`` of time, switching to the fine timestep while the cable moves fast.
 
@@ -225,6 +242,7 @@ class World:
             # The step counter runs across calls, so short calls (one setpoint sample) still get checked.
             if self._steps % self.cfg.mode_check_every == 0:
                 self._set_fast(self.cable_speed() > self.cfg.fast_speed_mps)
+                self.torsion.update(self.model, self.data)
                 if on_step is not None and on_step():
                     return True
             mujoco.mj_step(self.model, self.data)

@@ -22,6 +22,7 @@ class EndpointConfig:
     direction_px: int = 10  # skeleton length used for the direction at an end
     lookahead_px: tuple[int, int] = (3, 14)  # range beyond the end searched for an occluder
     occluder_height_m: float = 0.015  # something this much above the end, just past it, hides the cable
+    lookahead_cone_rad: tuple[float, ...] = (0.0, -0.5, 0.5)  # directions searched, about the cable's own
     depth_window_px: int = 3  # depth of an end: median of valid depth within this radius
     depth_search_px: int = 25  # without depth there, the nearest valid depth this far back along the cable
     min_branch_px: int = 6
@@ -39,6 +40,25 @@ def _end_point(frame: Frame, mask: np.ndarray, v: int, u: int, r: int) -> np.nda
     if not ok.any():
         return None
     return np.median(frame.points[win][ok], axis=0).astype(np.float64)
+
+
+def _occluded(frame: Frame, v: int, u: int, d: np.ndarray, p: np.ndarray | None, cfg: EndpointConfig) -> bool:
+    """Whether the cable runs on past a skeleton end, out of the frame or under something higher (a gripper):
+    searched in a cone about the cable's direction, since the occluder's near edge may lie in its projector
+    shadow (no depth) straight ahead."""
+    h, w = frame.shape
+    for ang in cfg.lookahead_cone_rad:
+        c, s_ = np.cos(ang), np.sin(ang)
+        dv, du = c * d[0] - s_ * d[1], s_ * d[0] + c * d[1]
+        for step in range(cfg.lookahead_px[0], cfg.lookahead_px[1] + 1):
+            a, b = round(v + dv * step), round(u + du * step)
+            if not (0 <= a < h and 0 <= b < w):
+                if ang == 0.0:
+                    return True  # the cable runs out of the frame
+                break
+            if p is not None and frame.depth[a, b] > 0 and frame.points[a, b, 2] > p[2] + cfg.occluder_height_m:
+                return True
+    return False
 
 
 def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig = EndpointConfig()) -> list[Keypoint]:
@@ -65,16 +85,7 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig
                     break
         if p is not None and p[2] > cfg.max_height_m:
             continue
-        occluded = False
-        for step in range(cfg.lookahead_px[0], cfg.lookahead_px[1] + 1):
-            a, b = round(v + d[0] * step), round(u + d[1] * step)
-            if not (0 <= a < h and 0 <= b < w):
-                occluded = True  # the cable runs out of the frame
-                break
-            if p is not None and frame.depth[a, b] > 0 and frame.points[a, b, 2] > p[2] + cfg.occluder_height_m:
-                occluded = True
-                break
-        if occluded:
+        if _occluded(frame, v, u, d, p, cfg):
             continue
         # Longer clean branches, plug-wide ends and ends whose depth could be checked score higher.
         r = cfg.plug_search_px

@@ -17,7 +17,7 @@ import numpy as np
 
 from server.robot.protocols import BimanualRobot, GroundTruth
 from server.robot.types import Observation
-from server.sgtm.events import _Event
+from server.sgtm.events import TrialEvent
 
 SceneUpdate = dict[str, Any]
 log = logging.getLogger("sgtm.viz")
@@ -85,7 +85,7 @@ class SceneFeed:
         self._obs: dict[int, Observation] = {}
         self.failures = 0
 
-    async def send(self, event: _Event, obs: Observation | None, to: Callable[[SceneUpdate], None]) -> None:
+    async def send(self, event: TrialEvent, obs: Observation | None, to: Callable[[SceneUpdate], None]) -> None:
         """Build the update and hand it on; a failure is logged and never reaches the trial (the 3-D view is a
         convenience: a trial must not stop or count a fault because of it)."""
         try:
@@ -95,7 +95,7 @@ class SceneFeed:
             if self.failures == 1:
                 log.exception("3-D view update failed on %s; the trial goes on", event.type)
 
-    async def update(self, event: _Event, obs: Observation | None) -> SceneUpdate:
+    async def update(self, event: TrialEvent, obs: Observation | None) -> SceneUpdate:
         up: SceneUpdate = {"t": float(event.t), "type": event.type}
         if obs is not None:
             self._obs = {obs.frame_id: obs}  # detections refer to the capture just before them

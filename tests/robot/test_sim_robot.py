@@ -102,3 +102,31 @@ def test_camera_exposes_only_while_still_and_takes_its_capture_time(robot):
     robot.world.data.qvel[robot.world.grippers[Arm.LEFT].dof_adr[0]] = 0.5
     with pytest.raises(CameraFault, match="static"):
         asyncio.run(cam.capture())
+
+
+def test_a_released_cable_falls_before_the_clock_only_shortcut_applies():
+    """Opening the jaws on a lifted cable leaves it still for an instant but not at rest: the next free moves must
+    simulate its fall (before the fix they skipped physics and the camera saw the cable still hanging)."""
+    w = World()
+    w.settle(0.5)
+    w.grasp(Arm.LEFT, Grip.PINCH, s=0.3)
+    w.move({Arm.LEFT: np.array([0.4, 0.2, 0.06])}, 0.3)
+    w.settle(3.0)
+    assert w.cable_speed() < 0.005  # held still, as a cable laid down by a Reidemeister move is
+    r = SimRobot(w)
+
+    async def go():
+        await r.set_grip(Arm.LEFT, Grip.OPEN)
+        await r.move({Arm.LEFT: Pose.top_down((0.4, 0.2, 0.35))})
+        await r.home()
+        await r.wait(1.0)
+
+    try:
+        assert w.cable_points()[:, 2].max() > 0.05
+        asyncio.run(go())
+        assert w.cable_points()[:, 2].max() < 0.015  # the cable lies on the table
+        t = w.time
+        asyncio.run(r.wait(2.0))  # now it rests: waiting only advances the clock
+        assert w.time == t and r.time_s >= t + 2.0
+    finally:
+        r.close()

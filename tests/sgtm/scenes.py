@@ -9,8 +9,8 @@ import numpy as np
 from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot
 from server.sgtm.config import SGTMConfig
 from server.sgtm.context import TrialContext
-from server.sgtm.primitives import Scene
-from server.sgtm.trial import _scene_inputs
+from server.sgtm.primitives import Scene, run_primitive
+from server.sgtm.trial import scene_inputs
 from server.sim import curves
 from server.sim.cable import resample_polyline
 from server.sim.world import World
@@ -45,20 +45,20 @@ class Bench:
         async def emit(ev, obs=None):
             self.events.append(ev)
 
-        self.ctx = TrialContext(self.robot, self.camera, make(perception), cfg or SGTMConfig(), emit,
-                                np.random.default_rng(0), 1e9, truth=self.truth,
-                                needs_truth=perception == "oracle")
+        self.ctx = TrialContext(self.robot, self.camera, make(perception), cfg or SGTMConfig(), emit, 1e9,
+                                truth=self.truth)
 
     def scene(self):
         """Capture and perceive: (Scene, percept, traces)."""
         async def go():
             frame, _ = await self.ctx.observe("perceive")
-            percept, mask, traces, _ = _scene_inputs(self.ctx.perception, frame)
+            percept, mask, traces, _ = scene_inputs(self.ctx.perception, frame)
             return Scene(frame, mask, tuple(e.px for e in percept.endpoints)), percept, traces
         return asyncio.run(go())
 
-    def run(self, primitive, scene, params):
-        return asyncio.run(primitive(self.ctx, scene, params))
+    def run(self, scene, params):
+        """Plan and execute the primitive the parameters name."""
+        return asyncio.run(run_primitive(self.ctx, scene, params))
 
     def close(self) -> None:
         self.robot.close()

@@ -101,3 +101,34 @@ def test_a_failed_primitive_is_followed_by_a_recovery_shake():
     p.observe("dual_cage_separate", PrimitiveOutcome(Outcome.FAULT))
     d = p.decide(inp([ep(100, 200), ep(499, 200)]))
     assert d.primitive == "shake" and "recovery" in d.reason
+
+
+def test_a_refused_plan_is_replaced_by_the_next_choice_on_the_same_frame():
+    near, far = knot(200, 190, 240, 210), knot(400, 190, 440, 210)
+    p = SGTM1(phase=Phase.UNTANGLING)
+    frame = inp([ep(100, 200)], [far, near], traces=[trace_from(100, 200, 450)])
+    d = p.decide(frame)
+    assert d.primitive == "dual_cage_separate" and d.params.knot is near
+    p.refused(d, Outcome.UNREACHABLE)
+    d = p.decide(frame)
+    assert d.primitive == "dual_cage_separate" and d.params.knot is far
+    p.refused(d, Outcome.UNREACHABLE)
+    d = p.decide(frame)  # no knot is reachable: carry the nearest one toward the middle
+    assert d.primitive == "shake" and d.params.source == "knot" and d.recovery is None
+
+
+def test_both_endpoints_but_not_both_graspable_shakes_from_an_endpoint():
+    p = SGTM1()
+    frame = inp([ep(100, 200), ep(499, 200)], traces=[trace_from(100, 200, 300), trace_from(499, 200, 300)])
+    d = p.decide(frame)
+    assert d.primitive == "reidemeister"
+    p.refused(d, Outcome.UNREACHABLE)
+    d = p.decide(frame)
+    assert d.primitive == "shake" and d.params.source == "endpoint"
+
+
+def test_recovery_shakes_name_the_failure_they_answer():
+    p = SGTM1(phase=Phase.UNTANGLING)
+    p.observe("dual_cage_separate", PrimitiveOutcome(Outcome.GRASP_MISSED))
+    d = p.decide(inp([ep(100, 200), ep(499, 200)]))
+    assert d.primitive == "shake" and d.recovery == "grasp_missed"

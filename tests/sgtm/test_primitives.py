@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from server.sgtm import primitives as prim
+from server.sgtm.primitives import tracing
 from server.sim import tiers, topology
 from server.sim.world import World
 from tests.sgtm.scenes import Bench, straightened
@@ -23,7 +24,7 @@ def test_reidemeister_pulls_the_endpoints_1_2_m_apart_and_keeps_the_knot():
     try:
         scene, percept, traces = b.scene()
         assert len(percept.endpoints) == 2
-        out = b.run(prim.reidemeister, scene, prim.ReidemeisterParams(
+        out = b.run(scene, prim.ReidemeisterParams(
             (percept.endpoints[0].px, percept.endpoints[1].px), (traces[0], traces[1])))
         assert out.status is prim.Outcome.OK, out.detail
         # The jaws hold the cable 3 cm in from each plug: the ends themselves are a little further apart.
@@ -43,18 +44,18 @@ def test_tracing_a_straightened_cable_reaches_the_far_endpoint_and_verifies_it(m
     at_release = []
     release = prim.release_all
 
-    async def spy(ctx, lift_m=0.05):
+    async def spy(ctx):
         for arm in prim.Arm:
             if world.grips[arm] is prim.Grip.PINCH:
                 at_release.append(world.pinched_vertex(arm))
-        await release(ctx, lift_m)
+        await release(ctx)
 
-    monkeypatch.setattr(prim, "release_all", spy)
+    monkeypatch.setattr(tracing, "release_all", spy)
     try:
         scene, percept, traces = b.scene()
         i = _near_end(percept, world, 0)  # the end at the start of the first leg, in reach
         params = prim.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True)
-        out = b.run(prim.physical_trace, scene, params)
+        out = b.run(scene, params)
         assert out.status is prim.Outcome.ENDPOINT_REACHED, out.detail
         # Verified for real: the sliding jaws stopped within 0.3 m of the far end of the cable.
         n = world.cable.n
@@ -75,7 +76,7 @@ def test_tracing_into_a_knot_stops_with_knot_within_a_segment_of_it(monkeypatch)
         end = 0 if a * world.cfg.cable.length_m < (1 - bnd) * world.cfg.cable.length_m else 1
         i = _near_end(percept, world, end)
         params = prim.TraceParams(percept.endpoints[i].px, traces[i], from_endpoint=True)
-        out = b.run(prim.physical_trace, scene, params)
+        out = b.run(scene, params)
         assert out.status is prim.Outcome.KNOT_FOUND, out.detail
         slider = prim.Arm(out.detail["slider"])
         v = world.nearest_vertex(world.gripper_pose(slider)[:3])[0]
@@ -98,7 +99,7 @@ def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_t
         try:
             scene, percept, _ = b.scene()
             assert percept.knots
-            b.run(prim.dual_cage_separate, scene, prim.DualCageParams(percept.knots[0]))
+            b.run(scene, prim.DualCageParams(percept.knots[0]))
             untied += topology.analyze(state.world.cable_points()).untangled
         finally:
             b.close()

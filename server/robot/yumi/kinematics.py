@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from server.robot.faults import JointLimit, NearSingularity, Unreachable
+from server.robot.yumi import ik_kernels
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,7 @@ class KinematicsConfig:
     restarts: int = 8
     iterations: int = 200
     damping: float = 0.02
+    max_step_rad: float = 0.3  # largest joint change per IK iteration
     seed: int = 0
     workspace_x_m: tuple[float, float] = (0.10, 0.70)
     workspace_y_m: tuple[float, float] = (-0.60, 0.60)
@@ -90,21 +92,6 @@ def down_orientation(yaw: float) -> np.ndarray:
     return _rot_z(yaw) @ np.diag([1.0, -1.0, -1.0])
 
 
-def _rotation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Axis-angle vector rotating r onto r_target (world frame)."""
-    e = r_target @ r.T
-    angle = math.acos(max(-1.0, min(1.0, (np.trace(e) - 1.0) / 2.0)))
-    if angle < 1e-9:
-        return np.zeros(3)
-    axis = np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
-    n = np.linalg.norm(axis)
-    if n < 1e-9:  # angle near pi
-        w, v = np.linalg.eigh((e + e.T) / 2)
-        axis = v[:, int(np.argmax(w))]
-        return axis * angle
-    return axis / n * angle
-
-
 @dataclass
 class ArmKinematics:
     """Kinematics of one arm in the robot base frame."""
@@ -119,25 +106,16 @@ class ArmKinematics:
         self.lower = np.array([j.lower for j in self.joints])
         self.upper = np.array([j.upper for j in self.joints])
         self._origins = [(np.array(j.xyz), _rpy_matrix(*j.rpy)) for j in self.joints]
+        self._xyz = np.array([o[0] for o in self._origins])
+        self._rot = np.array([o[1] for o in self._origins])
         self.nice = L_NICE_STATE if self.side == "left" else R_NICE_STATE
         self._rng = np.random.default_rng(self.cfg.seed)
 
-    def frames(self, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]:
-        """Joint axes and positions (world) for the Jacobian, plus the TCP position and rotation."""
-        r = np.eye(3)
-        p = np.zeros(3)
-        axes, points = [], []
-        for (xyz, rot), qi in zip(self._origins, q, strict=False):
-            p = p + r @ xyz
-            r = r @ rot
-            axes.append(r[:, 2].copy())
-            points.append(p.copy())
-            r = r @ _rot_z(qi)
-        # link 7 -> gripper base (0 0 flange, rpy 0 0 pi) -> TCP along tool z
-        p = p + r @ np.array([0.0, 0.0, self.cfg.flange_offset_m])
-        r = r @ _rot_z(math.pi)
-        p = p + r @ np.array([0.0, 0.0, self.cfg.tcp_offset_m])
-        return axes, points, p, r
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Joint axes and positions (world, 7 x 3 each) for the Jacobian, plus the TCP position and rotation.
+        (Link 7 → gripper base: flange offset along z, turned pi; then the TCP along the tool z.)"""
+        return ik_kernels.frames(self._xyz, self._rot, np.asarray(q, dtype=np.float64), self.cfg.flange_offset_m,
+                                 self.cfg.tcp_offset_m)
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP position (m) and rotation matrix for joint angles q (URDF order, rad)."""
@@ -146,12 +124,8 @@ class ArmKinematics:
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian (6 x 7): linear rows first, then angular."""
-        axes, points, p, _ = self.frames(np.asarray(q, dtype=float))
-        jac = np.zeros((6, 7))
-        for i, (z, o) in enumerate(zip(axes, points, strict=False)):
-            jac[:3, i] = np.cross(z, p - o)
-            jac[3:, i] = z
-        return jac
+        axes, points, p, _ = self.frames(q)
+        return ik_kernels.jacobian(axes, points, p)
 
     def sigma_min(self, q: np.ndarray) -> float:
         return float(np.linalg.svd(self.jacobian(q), compute_uv=False)[-1])
@@ -163,20 +137,11 @@ class ArmKinematics:
 
     def _solve(self, position: np.ndarray, rotation: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
         c = self.cfg
-        q = np.clip(q0, self.lower, self.upper)
-        for _ in range(c.iterations):
-            p, r = self.fk(q)
-            err = np.concatenate([position - p, _rotation_error(rotation, r)])
-            if np.linalg.norm(err[:3]) < c.position_tol_m and np.linalg.norm(err[3:]) < c.orientation_tol_rad:
-                return q
-            j = self.jacobian(q)
-            lam = c.damping**2
-            dq = j.T @ np.linalg.solve(j @ j.T + lam * np.eye(6), err)
-            step = float(np.abs(dq).max())
-            if step > 0.3:
-                dq *= 0.3 / step
-            q = np.clip(q + dq, self.lower, self.upper)
-        return None
+        ok, q = ik_kernels.solve(self._xyz, self._rot, c.flange_offset_m, c.tcp_offset_m, self.lower, self.upper,
+                                 np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64),
+                                 np.asarray(q0, dtype=np.float64), c.iterations, c.damping, c.position_tol_m,
+                                 c.orientation_tol_rad, c.max_step_rad)
+        return q if ok else None
 
     def _starts(self, seeds: list[np.ndarray] | None):
         yield from (np.asarray(q, dtype=float) for q in (seeds or []))

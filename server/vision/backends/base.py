@@ -33,6 +33,9 @@ class PerceptionBackend(ABC):
     analytic methods on top of the backend's segmentation and endpoint detector."""
 
     name: ClassVar[str]
+    #: Whether the backend reads the simulator's labels with each frame (the oracle); such a backend runs only
+    #: where a ground-truth side channel exists.
+    needs_ground_truth: ClassVar[bool] = False
 
     def __init__(self, cfg: PerceptionConfig | None = None) -> None:
         self.cfg = cfg or PerceptionConfig()

@@ -33,6 +33,7 @@ class OracleConfig:
 
 class OraclePerception(PerceptionBackend):
     name = "oracle"
+    needs_ground_truth = True
 
     def __init__(self, cfg: PerceptionConfig | None = None, oracle: OracleConfig | None = None) -> None:
         super().__init__(cfg)

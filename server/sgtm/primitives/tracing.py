@@ -1,0 +1,351 @@
+"""Bimanual physical tracing (paper §IV-B, stop condition §IV-C): from an endpoint, the sliding arm cages and the
+pulling arm draws the cable through it 0.1 m at a time, with the cable dangling 0.45 m above the table so loose
+loops fall away, until the stop condition sees the far endpoint (the cable is verified untangled) or a knot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from server.robot.types import Arm, Grip, Pose
+from server.sgtm.context import TrialContext
+from server.sgtm.events import StopChecked
+from server.sgtm.grasp_planner import Grasp, NoGrasp, grasp_candidates, jaw_yaw, plan_grasp, strand_pixels
+from server.sgtm.primitives.grasping import (
+    above,
+    grasp,
+    metres_per_px,
+    other_arm,
+    path_ok,
+    plan,
+    px_along,
+    reaches,
+    release_all,
+)
+from server.sgtm.primitives.types import Outcome, Primitive, PrimitiveOutcome, PrimitiveParams, Scene
+from server.vision import stop_condition
+from server.vision.frame import Frame
+from server.vision.percept import StopDecision, TraceResult
+
+
+@dataclass
+class TraceParams(PrimitiveParams):
+    primitive: ClassVar[Primitive] = Primitive.PHYSICAL_TRACE
+    endpoint_px: tuple[float, float]
+    trace: TraceResult | None
+    from_endpoint: bool = False  # start at the endpoint, not at visual tracing's grasp point
+
+    def to_dict(self) -> dict:
+        d = {"endpoint_px": [round(v, 1) for v in self.endpoint_px]}
+        if self.trace is not None:
+            d["grasp_px"] = [round(v, 1) for v in self.trace.grasp_px]
+            d["trace_end"] = self.trace.end.value
+        return d
+
+
+def _path_length_m(trace: TraceResult | None, upto_px: tuple[float, float], m_per_px: float) -> float:
+    if trace is None or len(trace.path) < 2:
+        return 0.0
+    d = np.linalg.norm(trace.path - np.asarray(upto_px), axis=1)
+    k = int(np.argmin(d))
+    return float(np.linalg.norm(np.diff(trace.path[: k + 1], axis=0), axis=1).sum()) * m_per_px
+
+
+def slide_direction(cable_dir: np.ndarray, max_angle: float) -> np.ndarray:
+    """The slide direction: the cable's own, turned toward the robot's left-right axis by at most what the arms'
+    reach needs (pulling toward or away from the body runs out of reach within centimetres)."""
+    d = np.asarray(cable_dir, dtype=float) / max(float(np.linalg.norm(cable_dir)), 1e-9)
+    axis = np.array([0.0, 1.0 if d[1] >= 0 else -1.0])
+    ang = math.atan2(d[0] * axis[1] - d[1] * axis[0], float(d @ axis))  # signed angle from the y axis to d
+    ang = float(np.clip(ang, -max_angle, max_angle))
+    c, s_ = math.cos(ang), math.sin(ang)
+    v = np.array([c * axis[0] - s_ * axis[1], s_ * axis[0] + c * axis[1]])
+    return np.array([v[0], v[1], 0.0])
+
+
+def _tracing_station(ctx: TrialContext, slider: Arm, puller: Arm, grasp_at: np.ndarray, front: np.ndarray,
+                     yaw: float) -> tuple[np.ndarray, float]:
+    """Where the sliding arm holds the cable up, and how far behind it the pulling arm can go: above the grasp,
+    moved forward along the slide (toward the untraced cable, which stays ahead) as far as gives the pulling
+    arm the most room."""
+    c = ctx.cfg.tracing
+    best: tuple[float, np.ndarray] | None = None
+    for t in np.arange(0.0, c.station_advance_m + 1e-9, c.station_step_m):
+        p = grasp_at[:2] + t * front[:2]
+        s_home = np.array([float(np.clip(p[0], *c.station_x_m)),
+                           float(np.clip(p[1], -c.station_abs_y_m, c.station_abs_y_m)), c.height_m])
+        if not ctx.robot.can_reach(slider, Pose.top_down(s_home, yaw)):
+            continue
+        low = np.array([0.0, 0.0, c.table_z_m - c.height_m])  # the pulling arm also lays the stretch down there
+        room = next((float(b) for b in np.arange(c.max_behind_m, c.min_behind_m - 1e-9, -c.station_step_m)
+                     if ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front, yaw))
+                     and ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front + low, yaw))), 0.0)
+        if best is None or room > best[0] + 1e-9:
+            best = (room, s_home)
+        if room >= c.max_behind_m - 1e-9:
+            break
+    if best is None or best[0] == 0.0:
+        xy = np.array(c.fallback_station_xy_m)
+        return np.array([*xy, c.height_m]) + c.fallback_station_advance_m * front, c.min_behind_m
+    return best[1], best[0]
+
+
+@dataclass
+class TracePlan:
+    slider: Arm
+    puller: Arm
+    gs: Grasp
+    gp: Grasp
+    front: np.ndarray
+    yaw: float
+    s_home: np.ndarray
+    max_behind: float
+    behind: float
+    traced_m: float
+
+
+def _reachable_as(ctx: TrialContext, arm: Arm, g: Grasp) -> Grasp | None:
+    """The grasp, or the same grasp with the wrist turned round, if the arm can make it."""
+    return next((v for v in (g, g.turned()) if reaches(ctx, arm, v)), None)
+
+
+def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePlan:
+    """The sliding and pulling grasps, the slide direction and the station the arms lift the cable to; raises
+    ``NoGrasp`` when the arms cannot take the cable up there."""
+    trace = params.trace
+    if trace is None:
+        try:
+            trace = ctx.perception.trace(scene.frame, params.endpoint_px)
+        except ValueError as e:  # no cable at the endpoint
+            raise NoGrasp(str(e)) from e
+    c = ctx.cfg.tracing
+    gc = ctx.cfg.grasp
+    mpp = metres_per_px(scene.frame)
+    gap_px = int(c.grasp_gap_m / mpp)
+    # The sliding grasp: visual tracing's grasp point, or one gap in from the endpoint if that is closer.
+    slide_px = params.endpoint_px if params.from_endpoint else trace.grasp_px
+    if _path_length_m(trace, slide_px, mpp) < c.grasp_gap_m + c.slide_margin_m:
+        slide_px = px_along(trace, params.endpoint_px, gap_px + int(c.slide_margin_m / mpp), gc.trace_margin_px)
+    traced_m = _path_length_m(trace, slide_px, mpp)
+    pull_px = px_along(trace, params.endpoint_px, int(max(traced_m - c.grasp_gap_m, c.pull_inset_m) / mpp),
+                       gc.trace_margin_px)
+    _, gs = plan(ctx, scene, slide_px)
+    # Slide along the cable's own direction at the grasp, lifted straight up, so the untraced cable still lies
+    # ahead on the table and is drawn straight through the cage (a station elsewhere made it double back
+    # under the held stretch and jam at 15 N in the simulator).
+    kw = {"cable_radius_m": ctx.cable_radius_m, "keep_off_px": scene.endpoints_px}
+    gp_cands = grasp_candidates(scene.frame, scene.mask, pull_px, gc, avoid=(gs.point,), **kw)
+    ahead = gs.point[:2] - gp_cands[0].point[:2]
+    k_slide = int(np.argmin(np.linalg.norm(trace.path - np.asarray(gs.px), axis=1))) if len(trace.path) else 0
+    if len(trace.path) > k_slide + c.ahead_min_px:
+        # Visual tracing saw the cable beyond the grasp (it backs off from where it stopped): slide that way.
+        u, v = (round(float(x)) for x in trace.path[min(k_slide + c.ahead_px, len(trace.path) - 1)])
+        h, w = scene.frame.depth.shape
+        if 0 <= v < h and 0 <= u < w and scene.frame.depth[v, u] > 0:
+            beyond = scene.frame.points[v, u, :2].astype(np.float64) - gs.point[:2]
+            if float(np.linalg.norm(beyond)) > c.ahead_min_m:
+                ahead = beyond
+    front = slide_direction(ahead, c.max_slide_angle_rad)
+    yaw = jaw_yaw(front)
+    # The sliding arm is the one on the side the cable is drawn toward, so the arms do not cross at the station,
+    # unless that arm cannot reach its grasp.
+    first = Arm.LEFT if front[1] >= 0 else Arm.RIGHT
+    for slider in (first, other_arm(first)):
+        puller = other_arm(slider)
+        gs_ok = _reachable_as(ctx, slider, gs)
+        gp_ok = gs_ok and next((v for g in gp_cands[: gc.max_reach_checks]
+                                if (v := _reachable_as(ctx, puller, g)) is not None), None)
+        if gs_ok is None or gp_ok is None:
+            continue
+        s_home, max_behind = _tracing_station(ctx, slider, puller, gs_ok.point, front, yaw)
+        traced = max(traced_m, float(np.linalg.norm(gs_ok.point[:2] - gp_ok.point[:2])))
+        # The straight distance between the grasps never exceeds the cable between them, so holding the jaws a
+        # little closer than that never stretches the held stretch (pixel paths overestimate the arclength).
+        behind = c.held_fraction * float(np.linalg.norm(gs_ok.point[:2] - gp_ok.point[:2]))
+        lifts = {slider: [Pose.top_down(above(gs_ok.point, c.clear_m), gs_ok.yaw), Pose.top_down(s_home, yaw)],
+                 puller: [Pose.top_down(above(gp_ok.point, c.clear_m), gp_ok.yaw),
+                          Pose.top_down(s_home - behind * front, yaw)]}
+        if all(path_ok(ctx, a, Pose.top_down(g.point, g.yaw), lifts[a])
+               for a, g in ((slider, gs_ok), (puller, gp_ok))):
+            return TracePlan(slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, behind, traced)
+    raise NoGrasp("the arms cannot take up the cable for tracing there", unreachable=True)
+
+
+async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home: np.ndarray, yaw: float,
+                            front: np.ndarray, max_behind: float) -> tuple[float, float] | None:
+    """Bring the pulling arm back toward the sliding arm: lay the held stretch on the table, re-grasp it
+    ``regrasp_m`` behind the sliding arm (planned on a fresh frame, on the straight stretch between the arms),
+    and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm and the
+    slack that leaves in the held stretch, or None if no re-grasp could be made."""
+    c = ctx.cfg.tracing
+    robot = ctx.robot
+    st = await robot.state()
+    # Lay the sliding arm's end down first, then the held stretch swung sideways: the untraced cable that hangs
+    # from the sliding arm (often leaning back under the held stretch) then lies apart from the stretch.
+    s_low = st.poses[slider].with_position(np.array([*st.poses[slider].position[:2], c.table_z_m]))
+    side = np.array([-front[1], front[0], 0.0])
+    p_now = np.asarray(st.poses[puller].position)
+    middle_x = float(np.mean(c.station_x_m))
+    if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m
+                                                                    - middle_x):
+        side = -side  # swing toward the middle of the workspace first, where both arms reach
+    options = [(sw, fw) for fw in c.regrasp_forward_m for sw in (c.regrasp_swing_m, -c.regrasp_swing_m, 0.0)]
+    p_low = None
+    for swing, forward in options:
+        xy = p_now[:2] + swing * side[:2] + forward * front[:2]
+        cand = st.poses[puller].with_position(np.array([*xy, c.table_z_m]))
+        if robot.can_reach(puller, cand, path_from=st.poses[puller]):
+            p_low = cand
+            break
+    if p_low is None or not robot.can_reach(slider, s_low, path_from=st.poses[slider]):
+        return None
+    await robot.move({slider: s_low}, speed=c.transfer_speed_mps)
+    await robot.move({puller: p_low}, speed=c.transfer_speed_mps)
+    await robot.set_grip(puller, Grip.OPEN)
+    up = p_low.with_position(above(p_low.position, ctx.cfg.grasp.approach_m))
+    await robot.move({puller: up}, speed=ctx.cfg.free_speed_mps)
+    await robot.wait(c.regrasp_settle_s)
+    frame, _ = await ctx.observe("regrasp")
+    s_pos = np.asarray(s_low.position)
+    p_pos = np.asarray(p_low.position)
+    g, _ = await ctx.compute(lambda: _regrasp_target(ctx, frame, puller, s_pos, p_pos), kind="planning")
+    if g is None:
+        return None
+    if not await grasp(ctx, puller, g, Grip.PINCH):
+        return None
+    # Never further back than the pulling arm's room (the held stretch then starts a little slack).
+    held = float(np.dot(s_pos[:2] - g.point[:2], front[:2]))
+    behind = min(held, max_behind - c.segment_m)
+    await robot.move({puller: [Pose.top_down(above(g.point, c.clear_m), g.yaw), Pose.top_down(s_home - behind * front,
+                                                                                               yaw)],
+                      slider: Pose.top_down(s_home, yaw)}, speed=c.transfer_speed_mps)
+    await robot.wait(c.settle_s)
+    return behind, max(held - behind, 0.0)
+
+
+def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndarray, p_pos: np.ndarray
+                    ) -> Grasp | None:
+    """The re-grasp on the stretch just laid down: it runs straight from under the pulling arm's jaws to the
+    sliding arm's, so take cable in that corridor, lying on the table (not on another strand), connected to the
+    cable under the pulling arm, nearest ``regrasp_m`` from the sliding arm, that the pulling arm reaches."""
+    c = ctx.cfg.tracing
+    gc = ctx.cfg.grasp
+    mask = ctx.perception.mask(frame)
+    valid = mask & (frame.depth > 0)
+    pts = frame.points[valid].astype(np.float64)
+    vs, us = np.nonzero(valid)
+    if not len(us):
+        return None
+    axis = (p_pos[:2] - s_pos[:2]) / max(float(np.linalg.norm(p_pos[:2] - s_pos[:2])), 1e-9)
+    rel = pts[:, :2] - s_pos[:2]
+    along = rel @ axis
+    off = np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0])
+    span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
+    ok = ((off < c.regrasp_corridor_m) & (along > c.regrasp_min_along_m) & (along < span - c.regrasp_end_clear_m)
+          & (pts[:, 2] < c.regrasp_on_table_radii * ctx.cable_radius_m))
+    # Prefer pixels connected (by depth continuity) to the cable under the pulling arm's jaws: that is the stretch.
+    (pu, pv), _ = frame.camera.project(p_pos)
+    k0 = int(np.argmin(np.hypot(us - pu, vs - pv)))
+    strand = strand_pixels(frame, valid, (int(us[k0]), int(vs[k0])),
+                           int(span / metres_per_px(frame)) + c.regrasp_strand_pad_px, gc.strand_step_m)
+    on = np.zeros(valid.shape, bool)
+    on[strand[:, 0], strand[:, 1]] = True
+    connected = ok & on[vs, us]
+    if connected.any():
+        ok = connected
+    order = np.flatnonzero(ok)[np.argsort(np.abs(along[ok] - c.regrasp_m))]
+    tried = 0
+    for j in order:
+        try:
+            g = plan_grasp(frame, mask, (float(us[j]), float(vs[j])), gc, avoid=(s_pos,),
+                           cable_radius_m=ctx.cable_radius_m, max_px=c.regrasp_max_px)
+        except NoGrasp:
+            continue
+        if (v := _reachable_as(ctx, puller, g)) is not None:
+            return v
+        tried += 1
+        if tried >= gc.max_reach_checks:
+            break
+    return None
+
+
+def _crop_geometry(frame: Frame, gripper: np.ndarray, front: np.ndarray,
+                   cfg: stop_condition.StopConditionConfig) -> dict[str, list[list[float]]]:
+    """The stop condition's crop as logged: corners in the base frame and in the image."""
+    corners = stop_condition.crop_corners(gripper, front, cfg)
+    uv, _ = frame.camera.project(corners)
+    return {"corners_m": np.round(corners, 4).tolist(), "corners_px": np.round(uv, 1).tolist()}
+
+
+async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
+    """Bimanual physical tracing from an endpoint (paper §IV-B, stop condition §IV-C).
+
+    The pulling arm pinches behind the sliding arm (toward the endpoint); both lift the held stretch to the
+    dangle height. Each segment the sliding arm cages, the pulling arm draws ``segment_m`` of cable through it
+    and the sliding arm pinches again; then the cable settles, a frame is captured and the stop condition runs.
+    When the pulling arm runs out of reach it re-grasps next to the sliding arm with the stretch laid on the
+    table. (The paper walks the caged pulling arm back instead; in the simulator the cage's friction, 0.3–1 N,
+    outweighs the ~0.1 N of traced cable hanging behind it, so that walk only makes slack sag between the arms.)
+    """
+    c = ctx.cfg.tracing
+    robot = ctx.robot
+    slider, puller, front, yaw, s_home = tp.slider, tp.puller, tp.front, tp.yaw, tp.s_home
+    traced_m, behind, max_behind = tp.traced_m, tp.behind, tp.max_behind
+    for arm, g in ((puller, tp.gp), (slider, tp.gs)):
+        if not await grasp(ctx, arm, g, Grip.PINCH):
+            await release_all(ctx)
+            return PrimitiveOutcome(Outcome.GRASP_MISSED, {"arm": arm.value})
+    await robot.move({puller: [Pose.top_down(above(tp.gp.point, c.clear_m), tp.gp.yaw),
+                               Pose.top_down(s_home - behind * front, yaw)],
+                      slider: [Pose.top_down(above(tp.gs.point, c.clear_m), tp.gs.yaw), Pose.top_down(s_home, yaw)]},
+                     speed=c.transfer_speed_mps)
+    await robot.wait(c.settle_s)
+    detail: dict = {"slider": slider.value, "puller": puller.value, "segments": 0, "regrasps": 0, "jams": 0}
+    jams = 0
+    slack = 0.0  # held cable the next pulls take up before any is drawn through the cage
+    for k in range(1, c.max_segments + 1):
+        await ctx.check_time()
+        if behind + c.segment_m > max_behind + 1e-9 or jams:
+            again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front, max_behind)
+            if again is None:
+                await release_all(ctx)
+                return PrimitiveOutcome(Outcome.GRASP_MISSED, {**detail, "arm": puller.value, "regrasp": True,
+                                                               "traced_m": round(traced_m, 3)})
+            detail["regrasps"] += 1
+            behind, slack = again
+        await robot.set_grip(slider, Grip.CAGE)
+        pull = await robot.move({puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
+                                speed=c.pull_speed_mps, force_limit=c.force_limit_n)
+        detail.setdefault("pull_peak_n", []).append(round(pull.peak_force_n.get(puller, 0.0), 2))
+        now = float(np.dot(s_home[:2] - np.asarray(pull.final_poses[puller].position)[:2], front[:2]))
+        moved = max(now - behind, 0.0)
+        traced_m += max(moved - slack, 0.0)
+        slack = max(slack - moved, 0.0)
+        behind = now
+        await robot.set_grip(slider, Grip.PINCH)
+        await robot.wait(c.settle_s)
+        detail["segments"] = k
+        remaining = max(c.cable_length_m - traced_m, 0.0)
+        frame, obs = await ctx.observe("stop_condition")
+        slider_pos = np.asarray((await robot.state()).poses[slider].position)
+        res, dt = await ctx.compute(lambda f=frame, p=slider_pos, r=remaining: ctx.perception.stop_condition(
+            f, p, front, r))
+        await ctx.emit(StopChecked(frame_id=obs.frame_id, segment=k, remaining_m=round(remaining, 3),
+                                   result=res.to_dict(), compute_s=round(dt, 4),
+                                   crop=_crop_geometry(frame, slider_pos, front, ctx.perception.cfg.stop)), None)
+        if res.decision is StopDecision.ENDPOINT:
+            await release_all(ctx)
+            return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3)})
+        if res.decision is StopDecision.KNOT:
+            return PrimitiveOutcome(Outcome.KNOT_FOUND, {**detail, "traced_m": round(traced_m, 3), "by_force": False})
+        # A torque stop the camera cannot explain: lay the stretch down and re-grasp (the cable re-hangs), and
+        # treat it as a knot only if it jams again straight away.
+        jams = jams + 1 if pull.stopped_by_force else 0
+        detail["jams"] += int(pull.stopped_by_force)
+        if jams >= c.jams_as_knot:
+            return PrimitiveOutcome(Outcome.KNOT_FOUND, {**detail, "traced_m": round(traced_m, 3), "by_force": True})
+    await release_all(ctx)
+    return PrimitiveOutcome(Outcome.TRACE_LOST, {**detail, "traced_m": round(traced_m, 3)})
