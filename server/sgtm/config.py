@@ -90,6 +90,9 @@ class TracingConfig:
     ahead_px: int = 100  # ours: the slide heads for the traced cable this far past the sliding grasp
     max_slide_angle_rad: float = 0.6  # ours: the slide stays within this of the robot's left-right axis
     min_behind_m: float = 0.35  # ours: the pulling arm must have at least this much room behind
+    # ours: once the pulling arm is out of room, the caged sliding arm slides forward along the cable (the
+    # paper's "slides along the cable") up to this far from its station before the pulling arm re-grasps
+    slide_forward_m: float = 0.4
     max_behind_m: float = 0.6  # ours: the pulling arm re-grasps before it is this far behind the sliding arm
     regrasp_m: float = 0.2  # ours: and re-grasps this far behind it
     regrasp_swing_m: float = 0.15  # ours: the held stretch is laid down swung this far sideways

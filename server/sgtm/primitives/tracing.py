@@ -28,7 +28,7 @@ from server.sgtm.primitives.grasping import (
 from server.sgtm.primitives.types import Outcome, Primitive, PrimitiveOutcome, PrimitiveParams, Scene
 from server.vision import stop_condition
 from server.vision.frame import Frame
-from server.vision.percept import StopDecision, TraceResult
+from server.vision.percept import StopDecision, StopResult, TraceResult
 
 
 @dataclass
@@ -93,6 +93,21 @@ def _tracing_station(ctx: TrialContext, slider: Arm, puller: Arm, grasp_at: np.n
     return best[1], best[0]
 
 
+def _forward_room(ctx: TrialContext, slider: Arm, s_home: np.ndarray, front: np.ndarray, yaw: float) -> float:
+    """How far the sliding arm can slide forward from its station (and still lay the cable down there for a
+    re-grasp), in segment steps up to ``slide_forward_m``."""
+    c = ctx.cfg.tracing
+    low = np.array([0.0, 0.0, c.table_z_m - c.height_m])
+    room = 0.0
+    for a in np.arange(c.segment_m, c.slide_forward_m + 1e-9, c.segment_m):
+        p = s_home + a * front
+        if not (ctx.robot.can_reach(slider, Pose.top_down(p, yaw)) and ctx.robot.can_reach(slider, Pose.top_down(
+                p + low, yaw))):
+            break
+        room = float(a)
+    return room
+
+
 @dataclass
 class TracePlan:
     slider: Arm
@@ -102,7 +117,8 @@ class TracePlan:
     front: np.ndarray
     yaw: float
     s_home: np.ndarray
-    max_behind: float
+    max_behind: float  # how far behind the sliding arm the pulling arm can go
+    ahead: float  # how far forward along the slide the sliding arm can go from its station
     behind: float
     traced_m: float
 
@@ -170,7 +186,8 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
                           Pose.top_down(s_home - behind * front, yaw)]}
         if all(path_ok(ctx, a, Pose.top_down(g.point, g.yaw), lifts[a])
                for a, g in ((slider, gs_ok), (puller, gp_ok))):
-            return TracePlan(slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, behind, traced)
+            ahead = _forward_room(ctx, slider, s_home, front, yaw)
+            return TracePlan(slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, ahead, behind, traced)
     raise NoGrasp("the arms cannot take up the cable for tracing there", unreachable=True)
 
 
@@ -272,6 +289,14 @@ def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndar
     return None
 
 
+def _plug_at_cage(ctx: TrialContext, res: StopResult, remaining_m: float) -> bool:
+    """A pull stopped by the torque limit with nothing ahead of the sliding gripper, in the last stretch where the
+    stop condition looks for the endpoint: the plug has reached the cage (it cannot pass), hidden under the
+    gripper from the overhead camera. A knot jammed there would fill the crop ahead (ours; the paper's tracing
+    has no force stop)."""
+    return remaining_m <= ctx.perception.cfg.stop.endpoint_ignore_over_m and res.n_points < res.knot_points_needed
+
+
 def _crop_geometry(frame: Frame, gripper: np.ndarray, front: np.ndarray,
                    cfg: stop_condition.StopConditionConfig) -> dict[str, list[list[float]]]:
     """The stop condition's crop as logged: corners in the base frame and in the image."""
@@ -303,12 +328,16 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
                       slider: [Pose.top_down(above(tp.gs.point, c.clear_m), tp.gs.yaw), Pose.top_down(s_home, yaw)]},
                      speed=c.transfer_speed_mps)
     await robot.wait(c.settle_s)
-    detail: dict = {"slider": slider.value, "puller": puller.value, "segments": 0, "regrasps": 0, "jams": 0}
+    detail: dict = {"slider": slider.value, "puller": puller.value, "segments": 0, "regrasps": 0, "jams": 0,
+                    "room_m": round(max_behind, 2), "forward_room_m": round(tp.ahead, 2)}
     jams = 0
     slack = 0.0  # held cable the next pulls take up before any is drawn through the cage
+    advanced = 0.0  # how far the sliding arm has moved forward from its station along the slide
+    eps = 1e-9
     for k in range(1, c.max_segments + 1):
         await ctx.check_time()
-        if behind + c.segment_m > max_behind + 1e-9 or jams:
+        puller_room = behind + c.segment_m <= max_behind + eps
+        if jams or not (puller_room or advanced + c.segment_m <= tp.ahead + eps):
             again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front, max_behind)
             if again is None:
                 await release_all(ctx)
@@ -316,15 +345,28 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
                                                                "traced_m": round(traced_m, 3)})
             detail["regrasps"] += 1
             behind, slack = again
+            advanced = 0.0
+            puller_room = True
         await robot.set_grip(slider, Grip.CAGE)
-        pull = await robot.move({puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
-                                speed=c.pull_speed_mps, force_limit=c.force_limit_n)
-        detail.setdefault("pull_peak_n", []).append(round(pull.peak_force_n.get(puller, 0.0), 2))
-        now = float(np.dot(s_home[:2] - np.asarray(pull.final_poses[puller].position)[:2], front[:2]))
-        moved = max(now - behind, 0.0)
+        if puller_room:
+            # The pulling arm draws the cable back through the sliding arm's cage.
+            pull = await robot.move({puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
+                                    speed=c.pull_speed_mps, force_limit=c.force_limit_n)
+            now = float(np.dot(s_home[:2] - np.asarray(pull.final_poses[puller].position)[:2], front[:2]))
+            moved = max(now - behind, 0.0)
+            behind = now
+            mover = puller
+        else:
+            # The pulling arm is out of room: the caged sliding arm slides forward along the cable instead.
+            pull = await robot.move({slider: Pose.top_down(s_home + (advanced + c.segment_m) * front, yaw)},
+                                    speed=c.pull_speed_mps, force_limit=c.force_limit_n)
+            now = float(np.dot(np.asarray(pull.final_poses[slider].position)[:2] - s_home[:2], front[:2]))
+            moved = max(now - advanced, 0.0)
+            advanced = now
+            mover = slider
+        detail.setdefault("pull_peak_n", []).append(round(pull.peak_force_n.get(mover, 0.0), 2))
         traced_m += max(moved - slack, 0.0)
         slack = max(slack - moved, 0.0)
-        behind = now
         await robot.set_grip(slider, Grip.PINCH)
         await robot.wait(c.settle_s)
         detail["segments"] = k
@@ -336,6 +378,10 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         await ctx.emit(StopChecked(frame_id=obs.frame_id, segment=k, remaining_m=round(remaining, 3),
                                    result=res.to_dict(), compute_s=round(dt, 4),
                                    crop=_crop_geometry(frame, slider_pos, front, ctx.perception.cfg.stop)), None)
+        if res.decision is StopDecision.STRAIGHT and pull.stopped_by_force and _plug_at_cage(ctx, res, remaining):
+            await release_all(ctx)
+            return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3),
+                                                               "plug_at_cage": True})
         if res.decision is StopDecision.ENDPOINT:
             await release_all(ctx)
             return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3)})
