@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run demo test bench bench-api bench-dashboard bench-trials lint clean
+.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -24,6 +24,11 @@ test: setup
 	bash scripts/ensure_chromium.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q
 
+# Everyday work: everything but the long physics runs (marked slow); CI runs `make test`.
+test-fast: setup
+	bash scripts/ensure_postgres.sh
+	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q -m "not slow"
+
 bench: setup bench-api bench-dashboard
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
@@ -36,10 +41,12 @@ bench-dashboard: setup
 	bash scripts/ensure_chromium.sh
 	$(BIN)/sgtm bench dashboard
 
-# The paper's protocol (12 trials per tier) for both perception backends: hours on 2 cores (see README).
+# The paper's protocol (12 trials per tier) for both perception backends, resumable from its logs (see README).
 bench-trials: setup
-	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception classical --workers $${WORKERS:-2}
-	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception oracle --workers $${WORKERS:-2}
+	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception classical --workers $${WORKERS:-2} \
+		--log $${LOG_DIR:-docs/benchmarks}/protocol-classical.jsonl --resume
+	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception oracle --workers $${WORKERS:-2} \
+		--log $${LOG_DIR:-docs/benchmarks}/protocol-oracle.jsonl --resume
 
 lint: setup
 	$(BIN)/ruff check server tests

@@ -162,19 +162,29 @@ def _load_curve(path: Path) -> np.ndarray:
 
 def _probe(args: argparse.Namespace) -> int:
     from server.sim import probes
+    from server.sim.torsion import TorsionConfig
+    from server.sim.world import WorldConfig
 
+    if args.seeds < 1:
+        raise CliError(f"--seeds must be at least 1, got {args.seeds}")
+    cfg = WorldConfig(torsion=TorsionConfig(enabled=not args.without_spin_friction))
     results = []
     for turns in args.turns:
-        if not args.json:
-            print(f"twisting {turns:g} turns ...", file=sys.stderr, flush=True)
-        results.append(probes.twisted_loop(turns).to_dict())
+        for seed in range(args.seeds):
+            if not args.json:
+                print(f"twisting {turns:g} turns, seed {seed} ...", file=sys.stderr, flush=True)
+            results.append(probes.twisted_loop(turns, seed, cfg).to_dict())
     if args.json:
         print(json.dumps(results))
     else:
         for r in results:
-            print(f"{r['turns']:g} wrist turns: peak twist {r['twist_stored_rad']:.1f} rad, "
-                  f"{r['crossings_coiled']} crossings coiled, {r['crossings_dangled']} still hanging at 0.45 m "
-                  f"-> twisted loops {'persist' if r['loops_persist'] else 'fall away'}")
+            kept = "–" if r["twist_retained_on_table"] is None else f"{100 * r['twist_retained_on_table']:.0f} %"
+            print(f"{r['turns']:g} turns, seed {r['seed']}: peak twist {r['twist_stored_rad']:.1f} rad, "
+                  f"{r['crossings_coiled']} crossings coiled, {r['crossings_dangled']} hanging at 0.45 m "
+                  f"(loops {'persist' if r['loops_persist'] else 'fall away'}); laid on the table "
+                  f"{r['twist_laid_rad']:.1f} rad, {kept} kept after 5 s released, {r['crossings_after_table']} "
+                  f"crossings hanging when picked up again (loops "
+                  f"{'persist' if r['loops_persist_after_table'] else 'fall away'})")
     return 0
 
 
@@ -307,6 +317,8 @@ def _bench_trials(args: argparse.Namespace) -> int:
     if args.resume and log is None:
         raise CliError("--resume needs --log FILE: the log says which trials are done")
     try:
+        if args.resume and trial_log.drop_torn_tail(log):
+            print(f"{log}: dropped an unfinished last line (the run was interrupted while writing it)", file=sys.stderr)
         done = trial_log.read(log) if log is not None else []
     except (trial_log.TrialLogError, OSError) as e:
         raise CliError(str(e)) from e
@@ -372,6 +384,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     pr = sim.add_parser("probe", help="fidelity probe: twisted loops (paper failure mode C)")
     pr.add_argument("--turns", type=float, nargs="+", default=[0.0, 3.0, 6.0])
+    pr.add_argument("--seeds", type=int, default=1, help="seeds 0..K-1 per turn count (where the stretch is)")
+    pr.add_argument("--without-spin-friction", action="store_true",
+                    help="switch off the contacts' resistance to the rod's spin (for comparison)")
     pr.add_argument("--json", action="store_true")
     pr.set_defaults(func=_probe)
 

@@ -44,6 +44,24 @@ def read(path: Path) -> list[dict]:
     return rows
 
 
+def drop_torn_tail(path: Path) -> bool:
+    """Cut a last line the run did not finish writing (killed mid-write), so new lines start cleanly. Returns
+    whether one was cut."""
+    if not path.exists():
+        return False
+    data = path.read_bytes()
+    if not data or data.endswith(b"\n"):
+        return False
+    cut = data.rfind(b"\n") + 1
+    try:
+        json.loads(data[cut:])
+        path.write_bytes(data + b"\n")  # a whole line, only missing its newline
+        return False
+    except ValueError:
+        path.write_bytes(data[:cut])
+        return True
+
+
 def append(path: Path, row: dict) -> None:
     """Add one finished trial as one line, flushed to disk before returning."""
     with open(path, "a", encoding="utf-8") as fh:

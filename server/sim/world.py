@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -238,15 +239,19 @@ class World:
         ``on_step`` is called every ``mode_check_every`` steps; returning True stops early (returns True).
         """
         end = self.data.time + duration_s - 1e-12
+        every = self.cfg.mode_check_every
         while self.data.time < end:
             # The step counter runs across calls, so short calls (one setpoint sample) still get checked.
-            if self._steps % self.cfg.mode_check_every == 0:
+            if self._steps % every == 0:
                 self._set_fast(self.cable_speed() > self.cfg.fast_speed_mps)
                 self.torsion.update(self.model, self.data)
                 if on_step is not None and on_step():
                     return True
-            mujoco.mj_step(self.model, self.data)
-            self._steps += 1
+            # Step in one call up to the next check (or the end): the same steps, less Python per step.
+            to_end = max(1, math.ceil((end - self.data.time) / self.model.opt.timestep - 1e-9))
+            n = min(every - self._steps % every, to_end)
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            self._steps += n
         return False
 
     def settle(self, duration_s: float) -> None:

@@ -30,6 +30,8 @@ def test_a_torn_last_line_is_ignored_and_a_bad_line_is_named(tmp_path):
     log = tmp_path / "log.jsonl"
     log.write_text(json.dumps(_row(0)) + "\n" + json.dumps(_row(1))[:30])
     assert [r["spec"]["seed"] for r in trial_log.read(log)] == [0]
+    assert trial_log.drop_torn_tail(log)  # a resumed run appends after whole lines only
+    assert log.read_text() == json.dumps(_row(0)) + "\n"
     log.write_text("not json\n" + json.dumps(_row(0)) + "\n")
     with pytest.raises(trial_log.TrialLogError, match="line 1"):
         trial_log.read(log)
