@@ -4,8 +4,8 @@
 "use strict";
 
 const FINISHED = ["succeeded", "failed", "cancelled", "interrupted"];
-const EVENT_TYPES = ["trial_started", "captured", "perceived", "stop_checked", "action_started", "action_finished",
-  "fault", "ground_truth", "trial_finished", "service"];
+const EVENT_TYPES = ["trial_started", "captured", "perceived", "stop_checked", "action_started", "plan_refused",
+  "action_finished", "fault", "ground_truth", "trial_finished", "service"];
 const boot = JSON.parse(document.getElementById("boot").textContent);
 const id = boot.trial.id;
 let trial = boot.trial;
@@ -28,7 +28,9 @@ function summary(ev) {
       (p.knots.length ? ` (${p.knots.map((k) => `${k.class} ${Number(k.score).toFixed(2)}`).join(", ")})` : "") +
       `; ${(p.compute_s * 1000).toFixed(0)} ms`;
     case "stop_checked": return `segment ${p.segment}: ${p.result.decision} (${p.result.n_points} points), ${p.remaining_m} m left`;
-    case "action_started": return `#${p.index} ${p.primitive}` + (p.reason ? ` — ${p.reason}` : "");
+    case "action_started": return `#${p.index} ${p.primitive}` + (p.reason ? ` — ${p.reason}` : "") +
+      (p.recovery ? ` (recovery: ${p.recovery})` : "");
+    case "plan_refused": return `${p.primitive} not attempted (${p.outcome}): ${p.detail}`;
     case "action_finished": return `#${p.index} ${p.primitive}: ${p.outcome} in ${p.duration_s.toFixed(1)} s`;
     case "fault": return `${p.kind}: ${p.detail}`;
     case "ground_truth": return `${p.n_knots} knot${p.n_knots === 1 ? "" : "s"} (${p.knot_type})` + (p.untangled ? " — untangled" : "");

@@ -113,7 +113,7 @@ class TracingConfig:
     # ours: the paper's tracing has no force stop; this is the arm's torque-limit stand-in for a jammed plug or
     # knot (a pull starting against a settled cable reads 1.5–3 N in the simulator, so no lower)
     force_limit_n: float = 15.0
-    jams_as_knot: int = 1  # ours: torque stops in a row (re-grasping between) that count as a knot
+    jams_as_knot: int = 2  # ours: torque stops in a row (re-grasping between) that count as a knot
     max_segments: int = 45  # ours: 2.7 m / 0.1 m plus re-grasps and slipped segments
     cable_length_m: float = 2.7  # paper: the cable's length, known to the robot
 
@@ -171,4 +171,4 @@ class SGTMConfig:
     caps: TimeCaps = field(default_factory=TimeCaps)
     max_consecutive_faults: int = 3  # ours: then the trial ends with failure mode F
     max_idle_decisions: int = 3  # ours: frames in a row on which no plan could be made end the trial ("stalled")
-    free_speed_mps: float = 0.3  # ours: moves without cable tension (code default 0.6 m/s)
+    free_speed_mps: float = 0.6  # code: moves without cable tension (the interface default, 0.6 m/s)

@@ -67,6 +67,7 @@ class KinematicsConfig:
     iterations: int = 200
     damping: float = 0.02
     max_step_rad: float = 0.3  # largest joint change per IK iteration
+    restart_key_m: float = 1e-4  # restarts are drawn per target rounded to this (and to this in radians of yaw)
     seed: int = 0
     workspace_x_m: tuple[float, float] = (0.10, 0.70)
     workspace_y_m: tuple[float, float] = (-0.60, 0.60)
@@ -143,11 +144,18 @@ class ArmKinematics:
                                  c.orientation_tol_rad, c.max_step_rad)
         return q if ok else None
 
-    def _starts(self, seeds: list[np.ndarray] | None):
+    def _starts(self, seeds: list[np.ndarray] | None, target: np.ndarray | None = None):
+        """Given seeds, the nice state, then random restarts. The restarts are drawn from the target itself, so a
+        pose gets the same answer whenever it is asked (a planner's check and the motion's own agree)."""
         yield from (np.asarray(q, dtype=float) for q in (seeds or []))
         yield self.nice
+        if target is None:
+            rng = self._rng
+        else:
+            key = np.round(np.asarray(target, dtype=np.float64) / self.cfg.restart_key_m).astype(np.int64)
+            rng = np.random.default_rng([self.cfg.seed, *[int(k) & 0x7FFFFFFF for k in key]])
         for _ in range(self.cfg.restarts):
-            yield self._rng.uniform(self.lower, self.upper)
+            yield rng.uniform(self.lower, self.upper)
 
     def ik(self, position: np.ndarray, rotation: np.ndarray, seeds: list[np.ndarray] | None = None) -> list[np.ndarray]:
         """All distinct solutions found from the seeds (given seeds, the nice state, then random restarts)."""
@@ -181,7 +189,7 @@ class ArmKinematics:
             if not lo <= position[k] <= hi:
                 raise Unreachable(self.side, target, f"{'xyz'[k]} = {position[k]:.3f} m is outside [{lo}, {hi}]")
         sols: list[np.ndarray] = []
-        for k, q0 in enumerate(self._starts([seed] if seed is not None else None)):
+        for k, q0 in enumerate(self._starts([seed] if seed is not None else None, np.array(target))):
             q = self._solve(position, rot, q0)
             if q is None:
                 continue
