@@ -102,7 +102,10 @@ async def release_all(ctx: TrialContext) -> None:
     for arm in Arm:
         await robot.set_grip(arm, Grip.OPEN)
     st = await robot.state()
+    # Back off straight up where the arm can (an arm reaching across the body near its limit goes home at once).
     up = {a: p.with_position(above(p.position, c.lift_m)) for a, p in st.poses.items()}
-    await robot.move(up, speed=ctx.cfg.free_speed_mps)
+    up = {a: p for a, p in up.items() if robot.can_reach(a, p, path_from=st.poses[a])}
+    if up:
+        await robot.move(up, speed=ctx.cfg.free_speed_mps)
     await robot.wait(c.settle_s)
     await robot.home()
