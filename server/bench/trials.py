@@ -21,10 +21,13 @@ def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] |
     rows: list[dict] = []
     if not specs:
         return rows
+    code = trial_log.code_version()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_sim_trial_sync, s) for s in specs]
         for f in as_completed(futures):
             row = f.result()
+            if code is not None:
+                row["code"] = code
             rows.append(row)
             if log is not None:
                 trial_log.append(log, row)
