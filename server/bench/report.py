@@ -6,8 +6,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from server.bench.trials import describe as describe_tables
 from server.sgtm.action_mix import TIME_KEYS
 from server.sgtm.paper import PAPER_TABLES
+from server.sgtm.protocol import tables
 
 WALL_KEYS = ("physics_s", "render_s", "motion_checks_s", "perception_s", "planning_s")
 
@@ -78,9 +80,10 @@ def _group(rows: Sequence[dict]) -> dict:
 
 
 def report(rows: Sequence[dict]) -> dict:
-    """Per tier and over all trials: the action mix aggregated, with the paper's figures beside."""
+    """The paper's three tables over the log (``tables``), and per tier and over all trials the action mix
+    aggregated, with the paper's figures beside."""
     tiers = sorted({r["spec"]["tier"] for r in rows})
-    out: dict = {"tiers": {}}
+    out: dict = {"tables": tables(list(rows)), "tiers": {}}
     for t in tiers:
         g = _group([r for r in rows if r["spec"]["tier"] == t])
         g["paper"] = _paper_tier(t)
@@ -96,7 +99,8 @@ def _v(x) -> str:
 
 
 def describe(rep: dict) -> list[str]:
-    lines = [f"policy {', '.join(map(str, rep['policy']))}; perception {', '.join(map(str, rep['perception']))}"]
+    lines = [f"policy {', '.join(map(str, rep['policy']))}; perception {', '.join(map(str, rep['perception']))}",
+             "", *describe_tables(rep["tables"]), "", "Where the actions and the time went"]
     for label, g in [*((f"Tier {t}", g) for t, g in rep["tiers"].items()), ("All tiers", rep["all"])]:
         if not g.get("trials"):
             continue

@@ -63,6 +63,7 @@ def test_resume_runs_only_the_missing_trials_and_reports_the_whole_log(tmp_path)
     assert t0["trials"] == 3 and t0["paper"]["mean_actions"] == 4.33
     assert sum(p["per_trial"] for p in t0["per_primitive"].values()) == pytest.approx(t0["mean_actions"], abs=0.02)
     text = sgtm("trials", "report", str(log))
-    assert text.returncode == 0 and "recovery shakes" in text.stdout
+    assert text.returncode == 0 and "recovery shakes" in text.stdout and "Tier 0 (no knots)" in text.stdout
+    assert json.loads(rep.stdout)["tables"]["tier0"]["verified"]["n"] == 3
     missing = sgtm("trials", "report", str(tmp_path / "nope.jsonl"))
     assert missing.returncode == 2 and "no such log file" in missing.stderr
