@@ -50,7 +50,9 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
         assert note and "died" in note[0]["payload"]["message"]
         if policy == "requeue":
             assert trial["attempt"] == 2
-            wait_for(lambda: any(e["attempt"] == 2 for e in c.get(ev_url, headers=h).json()), 60,
+            # The second attempt starts up as the first did (scene, world, imports at the workers' nice level), and
+            # gets the first attempt's 120 s: a loaded CI machine took over 60 s.
+            wait_for(lambda: any(e["attempt"] == 2 for e in c.get(ev_url, headers=h).json()), 120,
                      "the second attempt to log events")
             assert c.post(f"/api/trials/{tid}/cancel", headers=h).status_code == 200
             wait_for(lambda: c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "cancelled", 90, "cancel")
