@@ -5,9 +5,8 @@ RUN apt-get update -qq && apt-get install -y -qq --no-install-recommends libgl1 
 WORKDIR /app
 COPY pyproject.toml README.md alembic.ini ./
 COPY server ./server
-COPY migrations ./migrations
-COPY dashboard ./dashboard
-RUN pip install --no-cache-dir -e .
+# A wheel install: the dashboard and the migrations are package data inside server/.
+RUN pip install --no-cache-dir . && rm -rf /app/server
 ENV SGTM_DATA_DIR=/data
 VOLUME /data
 EXPOSE 8000

@@ -41,15 +41,19 @@ bench-dashboard: setup
 	bash scripts/ensure_chromium.sh
 	$(BIN)/sgtm bench dashboard
 
-# The paper's protocol (12 trials per tier) for both perception backends, resumable from its logs (see README).
+# The paper's protocol (12 trials per tier) for both perception backends, resumable from its logs (docs/benchmarks.md).
 bench-trials: setup
 	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception classical --workers $${WORKERS:-2} \
 		--log $${LOG_DIR:-docs/benchmarks}/protocol-classical.jsonl --resume
 	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception oracle --workers $${WORKERS:-2} \
 		--log $${LOG_DIR:-docs/benchmarks}/protocol-oracle.jsonl --resume
 
+# Ruff, the layer contracts of docs/architecture.md (import-linter) and the type checker, all configured in
+# pyproject.toml.
 lint: setup
 	$(BIN)/ruff check server tests
+	$(BIN)/lint-imports
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -37,7 +37,7 @@ fi
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q --upgrade pip 'setuptools>=77' wheel
 .venv/bin/python -m pip install -q -e '.[dev]'
 touch .venv/.installed
 echo "bootstrap: environment ready in .venv"

@@ -88,6 +88,7 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
               viewer.router, health.router):
         app.include_router(r, prefix="/api")
     app.include_router(pages.router)
+    app.add_exception_handler(pages.LoginRequired, pages.login_redirect)
     app.include_router(viewer.pages)
     # the dashboard's own CSS and vendored scripts: no data, needed by the login page itself
     app.mount("/static", StaticFiles(directory=pages.DASHBOARD / "static"), name="static")

@@ -8,8 +8,6 @@ from typing import Literal
 from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from server.db.engine import sqlite_url
-
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="SGTM_", extra="ignore")
@@ -29,7 +27,7 @@ class Settings(BaseSettings):
     worker_nice: int = Field(10, ge=0, le=19)  # simulation processes yield the CPU to the API
     cancel_grace_s: float = Field(60.0, gt=0)  # wall time a cancelled trial gets to reach a safe point
     batch_priority: int = 10  # batch trials queue behind single launches (lower runs first)
-    run_jobs: bool = True  # False: a web-only process (``sgtm worker`` would run the jobs)
+    run_jobs: bool = True  # False: a web-only process; its jobs wait for a service process that runs jobs
     viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
 
     # Accounts and HTTP
@@ -49,7 +47,7 @@ class Settings(BaseSettings):
 
     @property
     def db_url(self) -> str:
-        return self.database_url or sqlite_url(self.data_dir / "sgtm.db")
+        return self.database_url or f"sqlite+aiosqlite:///{(self.data_dir / 'sgtm.db').resolve()}"
 
     @property
     def trials_dir(self) -> Path:

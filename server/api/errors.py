@@ -12,6 +12,8 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import DBAPIError
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from server.jobs.launch import LaunchRefused
+
 log = logging.getLogger("sgtm.api")
 
 
@@ -34,6 +36,10 @@ def install(app: FastAPI) -> None:
         errs = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type", "")}
                 for e in exc.errors()]
         return JSONResponse({"detail": describe(exc.errors()), "errors": errs}, status_code=422)
+
+    @app.exception_handler(LaunchRefused)
+    async def _refused(request: Request, exc: LaunchRefused) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=409)
 
     @app.exception_handler(DBAPIError)
     async def _database(request: Request, exc: DBAPIError) -> JSONResponse:

@@ -8,16 +8,12 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, field_validator, model_validator
 
+from server.core import Knot, Position, Separation, Tightness
 from server.db.models import Role
 from server.sgtm.policy import POLICIES
-from server.sim.tiers import KNOTS, POSITIONS, SEPARATIONS, TIGHTNESS
 from server.vision.backends import BACKENDS
 
 MAX_INT = 2**31 - 1
-Knot = Literal[tuple(KNOTS)]  # type: ignore[valid-type]
-Tightness = Literal[TIGHTNESS]  # type: ignore[valid-type]
-Position = Literal[POSITIONS]  # type: ignore[valid-type]
-Separation = Literal[SEPARATIONS]  # type: ignore[valid-type]
 Mode = Literal["A", "B", "C", "D", "E", "F"]
 
 

@@ -4,6 +4,7 @@ a real ``sgtm serve`` process on a fresh database."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import re
 import shutil
 import statistics
@@ -15,7 +16,8 @@ from pathlib import Path
 import httpx
 from tqdm import tqdm
 
-from server.bench.service_process import start, wait_for
+from server.testing.live_server import start, wait_for
+from server.testing.postgres import scratch_database
 
 
 def percentile(xs: list[float], q: float) -> float:
@@ -91,35 +93,13 @@ def _httpx(url: str, headers: dict, clients: int, duration_s: float, warmup_s: f
             "mean_ms": round(statistics.fmean(ms), 2) if ms else None, "client": "httpx"}
 
 
-async def _pg(url: str, sql: str) -> None:
-    import asyncpg
-
-    from server.db.engine import normalise_url
-
-    conn = await asyncpg.connect(normalise_url(url).replace("postgresql+asyncpg", "postgresql"), timeout=10)
-    try:
-        await conn.execute(sql)
-    finally:
-        await conn.close()
-
-
-def _scratch_database(url: str) -> tuple[str, str]:
-    """A fresh database beside the one named in ``url`` (the bench must not fill a lab's real database)."""
-    import uuid
-
-    from sqlalchemy.engine import make_url
-
-    name = f"sgtm_bench_{uuid.uuid4().hex[:10]}"
-    asyncio.run(_pg(url, f'CREATE DATABASE "{name}"'))
-    return make_url(url).set(database=name).render_as_string(hide_password=False), name
-
-
 def run(clients: int = 50, duration_s: float = 20.0, sim_trials: int = 2, listed: int = 50,
         database_url: str | None = None, progress: bool = True, warmup_s: float = 3.0, client: str = "auto"
         ) -> dict:
-    scratch = _scratch_database(database_url) if database_url else None
-    with tempfile.TemporaryDirectory(prefix="sgtm-bench-api-") as tmp:
-        srv = start(Path(tmp) / "data", database_url=scratch[0] if scratch else None, workers=max(1, sim_trials))
+    with contextlib.ExitStack() as stack:
+        scratch = stack.enter_context(scratch_database(database_url, "sgtm_bench")) if database_url else None
+        tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="sgtm-bench-api-"))
+        srv = start(Path(tmp) / "data", database_url=scratch, workers=max(1, sim_trials))
         try:
             h = srv.token()
             c = httpx.Client(base_url=srv.url, headers=h, timeout=30)
@@ -142,8 +122,6 @@ def run(clients: int = 50, duration_s: float = 20.0, sim_trials: int = 2, listed
                 c.post(f"/api/trials/{t}/cancel")
         finally:
             srv.stop()
-            if scratch is not None:
-                asyncio.run(_pg(database_url, f'DROP DATABASE IF EXISTS "{scratch[1]}" WITH (FORCE)'))
     return {"clients": clients, "duration_s": duration_s, **load, "sim_trials": sim_trials,
             "sim_status_at_end": still, "sim_events_logged": events,
             "listed": listed, "database": "postgresql" if database_url else "sqlite", "target_p99_ms": 50.0}

@@ -18,7 +18,7 @@ import httpx
 from tqdm import tqdm
 
 from server.bench.api import percentile
-from server.bench.service_process import ADMIN_PASSWORD, LiveServer, start, wait_for
+from server.testing.live_server import ADMIN_PASSWORD, LiveServer, start, wait_for
 
 CHROMIUM = os.environ.get("SGTM_CHROMIUM", "/usr/bin/chromium")
 FINAL = ("succeeded", "failed", "cancelled", "interrupted")

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.core import CameraModel
 from server.sim import labels as sim_labels
 from server.sim import tiers, tracing_views
 from server.sim.render import Capture, Renderer
 from server.vision.backends import PerceptionBackend, make
 from server.vision.capture_folder import truth_from_labels
-from server.vision.frame import CameraModel, Frame
+from server.vision.frame import Frame
 from server.vision.percept import Keypoint, Percept
 from server.vision.scoring import Confusion, Counts, match_endpoints, match_knots
 

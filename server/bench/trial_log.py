@@ -9,7 +9,7 @@ import subprocess
 from collections.abc import Iterable
 from pathlib import Path
 
-from server.sgtm.trial import TrialSpec
+from server.core import TrialSpec
 
 
 class TrialLogError(ValueError):

@@ -8,11 +8,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from server.bench import trial_log
+from server.core import Tightness, TrialSpec
+from server.jobs.composition import run_sim_trial_sync
 from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
 from server.sgtm.protocol import protocol, tables
-from server.sgtm.sim_trial import run_sim_trial_sync
-from server.sgtm.trial import TrialSpec
 
 
 def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None,
@@ -69,7 +69,7 @@ def describe(t: dict) -> list[str]:
                                                                    "verified_of_untangled"))),
                        (2, (("untangle 1 knot", "untangle_1"), ("untangle both knots", "untangle_2"),
                             ("untangled detection (of successes)", "verified_of_untangled")))):
-        for tight in ("loose", "dense"):
+        for tight in Tightness:
             key = f"tier{tier}_{tight}"
             if key not in t:
                 continue

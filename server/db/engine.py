@@ -4,7 +4,6 @@ URL."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 
 from sqlalchemy import event
 from sqlalchemy.engine import make_url
@@ -24,10 +23,6 @@ def normalise_url(url: str) -> str:
     if u.drivername not in SUPPORTED:
         raise ValueError(f"unsupported database URL scheme {u.drivername!r}: use sqlite:/// or postgresql://")
     return u.render_as_string(hide_password=False)
-
-
-def sqlite_url(path: Path) -> str:
-    return f"sqlite+aiosqlite:///{Path(path).resolve()}"
 
 
 def make_engine(url: str, **kw) -> AsyncEngine:

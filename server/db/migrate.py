@@ -10,7 +10,7 @@ from alembic.config import Config
 
 from server.db.engine import normalise_url
 
-MIGRATIONS = Path(__file__).resolve().parents[2] / "migrations"
+MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"  # package data: a wheel ships it
 
 
 def alembic_config(url: str) -> Config:

@@ -166,7 +166,7 @@ class Trial(Base):
     batch: Mapped[Batch | None] = relationship(back_populates="trials", lazy="raise")
 
 
-class TrialEvent(Base):
+class EventRecord(Base):
     """One trial event, append-only. ``id`` orders all events and is the SSE event id; ``seq`` is the trial
     runner's number within one attempt."""
 
@@ -182,7 +182,7 @@ class TrialEvent(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
-class Frame(Base):
+class FrameRecord(Base):
     """A captured camera frame; the pixels are files under the trial's directory."""
 
     __tablename__ = "frames"

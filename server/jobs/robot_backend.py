@@ -3,28 +3,13 @@ no driver attached a robot trial fails with a message saying so, instead of pret
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Protocol
 
-from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
+from server.robot.session import RobotSession
 
 
 class RobotUnavailable(RuntimeError):
     """No robot is attached to this service, or it cannot be opened."""
-
-
-@dataclass
-class RobotSession:
-    robot: BimanualRobot
-    camera: DepthCamera
-    truth: GroundTruth | None = None
-    cable_radius_m: float = 0.0025
-    start_state: dict = field(default_factory=dict)
-
-    def close(self) -> None:
-        closer = getattr(self.robot, "close", None)
-        if callable(closer):
-            closer()
 
 
 class RobotBackend(Protocol):

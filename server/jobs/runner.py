@@ -293,29 +293,21 @@ class JobRunner:
 
     async def _run_robot(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
         """A robot trial runs in this process (the robot drivers are async I/O), one at a time."""
-        from server.sgtm.recording import TrialRecorder
-        from server.sgtm.trial import TrialLoop, TrialSpec
-        from server.viz.snapshot import SceneFeed
+        from server.core import TrialSpec
+        from server.jobs.composition import TrialSinks, run_on_session
 
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
         session = await self.robot.open(spec)
-        recorder = TrialRecorder(ingest.dir)
-        feed = SceneFeed(session.robot, session.truth) if await self._open_view(r) else None
-
-        async def sink(ev, obs) -> None:
-            await recorder(ev, obs)
-            await ingest.event(ev.model_dump(mode="json"))
-            if feed is not None and self.viz is not None:
-                await feed.send(ev, obs, lambda up: self.viz.push(r.trial_id, up))
-
+        viz = self.viz if await self._open_view(r) else None
+        sinks = TrialSinks(record_to=ingest.dir, on_event=lambda ev: ingest.event(ev.model_dump(mode="json")),
+                           on_scene=(lambda up: viz.push(r.trial_id, up)) if viz is not None else None)
         try:
-            await TrialLoop(TrialSpec(**spec), session, sink=sink, cancel=r.cancel).run()
+            await run_on_session(TrialSpec(**spec), session, sinks, cancel=r.cancel)
         except asyncio.CancelledError:
             await asyncio.shield(session.robot.stop())
             await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial",
                                wid=self.worker_id)
             raise
         finally:
-            recorder.close()
             await asyncio.to_thread(session.close)
         return self._final(ingest, r, None, 0)

@@ -27,8 +27,8 @@ def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int, scene:
         os.nice(nice)
     parent = os.getppid()
 
-    from server.sgtm.sim_trial import run_sim_trial
-    from server.sgtm.trial import TrialSpec
+    from server.core import TrialSpec
+    from server.jobs.composition import TrialSinks, run_sim_trial
 
     async def main() -> None:
         stop = asyncio.Event()
@@ -41,9 +41,10 @@ def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int, scene:
             loop.call_soon_threadsafe(stop.set)
 
         threading.Thread(target=watch, daemon=True, name="cancel-watch").start()
-        await run_sim_trial(TrialSpec(**spec), out=Path(out_dir),
-                            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
-                            on_scene=(lambda up: conn.send(("scene", up))) if scene else None, cancel=stop)
+        sinks = TrialSinks(record_to=Path(out_dir),
+                           on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
+                           on_scene=(lambda up: conn.send(("scene", up))) if scene else None)
+        await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop)
 
     try:
         asyncio.run(main())

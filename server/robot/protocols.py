@@ -8,7 +8,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from server.robot.types import Arm, Grip, MotionResult, Observation, Pose, RobotState
+from server.core import Arm, Grip, MotionResult, Observation, Pose, RobotState
 
 
 @runtime_checkable
@@ -65,7 +65,7 @@ class DepthCamera(Protocol):
 
 
 @runtime_checkable
-class GroundTruth(Protocol):
+class GroundTruthSource(Protocol):
     """The simulator's side channel for scoring and the oracle backend; never read by the policy."""
 
     def snapshot(self) -> dict:

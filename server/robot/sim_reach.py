@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.core import Arm, MotionResult
 from server.robot.faults import RobotFault, Unreachable
 from server.robot.yumi.kinematics import KinematicsConfig, YumiKinematics
-from server.sim.grippers import Arm
-from server.sim.world import MotionReport, World
+from server.sim.world import World
 
 
 @dataclass
@@ -117,7 +117,7 @@ class ReachGate:
         return q
 
     def move(self, world: World, targets: dict[Arm, np.ndarray], speed_mps: float = 0.3,
-             force_limit_n: float | None = None) -> MotionReport:
+             force_limit_n: float | None = None) -> MotionResult:
         """Check every arm's target and path first; only if all pass does the simulated motion run."""
         for arm, target in targets.items():
             t = np.asarray(target, dtype=float)

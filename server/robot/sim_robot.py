@@ -20,10 +20,10 @@ from typing import TypeVar
 
 import numpy as np
 
+from server.core import Arm, Grip, MotionResult, Observation, Pose, RobotState
 from server.robot.faults import CameraFault, RobotFault
 from server.robot.sim_reach import ReachGate
 from server.robot.trajectory import MotionLimits, plan
-from server.robot.types import Arm, Grip, MotionResult, Observation, Pose, RobotState
 from server.sim import topology
 from server.sim.labels import scene_labels
 from server.sim.render import Capture, Renderer
@@ -99,6 +99,10 @@ class SimRobot:
     def close(self) -> None:
         self._executor.shutdown(wait=True)
 
+    def wall_profile(self) -> dict[str, float]:
+        """Where the simulation's wall-clock time went so far (physics, motion checks, rendering)."""
+        return self.wall.to_dict()
+
     @property
     def time_s(self) -> float:
         return self.world.time + self._skipped_s
@@ -156,7 +160,7 @@ class SimRobot:
         if rep.stopped_arm is not None:
             d["stopped_arm"] = rep.stopped_arm.value
         return MotionResult(rep.completed, rep.stopped_by_force, rep.duration_s, self._poses(),
-                            dict(rep.peak_force_n), d)
+                            dict(rep.peak_force_n), d, stopped_arm=rep.stopped_arm)
 
     def _paths(self, targets: dict[Arm, Pose | Sequence[Pose]]) -> dict[Arm, np.ndarray]:
         paths = {}
@@ -328,7 +332,7 @@ class SimCamera:
 
 
 class SimGroundTruth:
-    """The simulator's side channel (``GroundTruth``): topology, workspace facts and capture labels."""
+    """The simulator's side channel (``GroundTruthSource``): topology, workspace facts and capture labels."""
 
     def __init__(self, robot: SimRobot, camera: SimCamera) -> None:
         self.robot = robot

@@ -72,7 +72,7 @@ class ShakeConfig:
 
 
 @dataclass(frozen=True)
-class TracingConfig:
+class PhysicalTracingConfig:
     segment_m: float = 0.1  # paper: 0.1 m segments (code 0.09)
     height_m: float = 0.45  # paper (code 0.5)
     grasp_gap_m: float = 0.1  # ours: the pulling arm pinches this far behind the sliding arm, along the cable
@@ -164,7 +164,7 @@ class SGTMConfig:
     grasp: GraspConfig = field(default_factory=GraspConfig)
     reidemeister: ReidemeisterConfig = field(default_factory=ReidemeisterConfig)
     shake: ShakeConfig = field(default_factory=ShakeConfig)
-    tracing: TracingConfig = field(default_factory=TracingConfig)
+    tracing: PhysicalTracingConfig = field(default_factory=PhysicalTracingConfig)
     isolation: IsolationConfig = field(default_factory=IsolationConfig)
     dual_cage: DualCageConfig = field(default_factory=DualCageConfig)
     release: ReleaseConfig = field(default_factory=ReleaseConfig)

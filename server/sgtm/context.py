@@ -10,12 +10,12 @@ from typing import Literal, TypeVar
 
 import numpy as np
 
-from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
-from server.robot.types import Observation
+from server.core import CameraModel, Observation
+from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruthSource
 from server.sgtm.config import SGTMConfig
 from server.sgtm.events import Captured, TrialEvent
 from server.vision.backends.base import PerceptionBackend
-from server.vision.frame import CameraModel, Frame
+from server.vision.frame import Frame
 
 Emit = Callable[[TrialEvent, Observation | None], Awaitable[None]]
 T = TypeVar("T")
@@ -82,7 +82,7 @@ class TrialContext:
     cfg: SGTMConfig
     emit: Emit
     deadline_s: float
-    truth: GroundTruth | None = None
+    truth: GroundTruthSource | None = None
     cable_radius_m: float = 0.0025
     cancel: asyncio.Event = field(default_factory=asyncio.Event)
     books: TimeBooks = field(default_factory=TimeBooks)

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from server.robot.types import Arm
+from server.core import Arm
 from server.sgtm.primitives import (
     FAILED,
     DualCageParams,

@@ -3,13 +3,13 @@ finished trials score into, with the paper's numbers beside them."""
 
 from __future__ import annotations
 
+from server.core import Knot, Position, Separation, Tightness, TrialSpec
 from server.sgtm.metrics import TrialResult, aggregate
 from server.sgtm.paper import PAPER_TABLES
-from server.sgtm.trial import TrialSpec
 
-T1_CELLS = [(t, p) for t in ("loose", "dense") for p in ("side", "mid", "center")]
-T2_CELLS = [(t, s) for t in ("loose", "dense") for s in ("near", "far")]
-KNOTS = ("overhand", "figure8")
+T1_CELLS = [(t, p) for t in Tightness for p in Position]
+T2_CELLS = [(t, s) for t in Tightness for s in Separation]
+KNOTS = tuple(Knot)
 
 
 def protocol(tiers: list[int], per_tier: int, seed: int, policy: str, perception: str,

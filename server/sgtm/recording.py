@@ -9,7 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from server.robot.types import Observation
+from server.core import Observation
 from server.sgtm.events import TrialEvent
 
 

@@ -3,7 +3,7 @@ events, until the policy terminates, the time cap passes, faults pile up, nothin
 cancelled.
 
 The same loop runs on the simulator and on hardware; the session's ground-truth side channel, when there is one,
-adds a ``GroundTruth`` snapshot after every action for scoring and never reaches the policy.
+adds a ``GroundTruth`` event after every action for scoring and never reaches the policy.
 """
 
 from __future__ import annotations
@@ -11,14 +11,13 @@ from __future__ import annotations
 import asyncio
 import time
 from collections.abc import Awaitable, Callable
-from dataclasses import asdict, dataclass, field
-from typing import Protocol
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.core import Observation, TrialSpec
 from server.robot.faults import RobotFault
-from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
-from server.robot.types import Observation
+from server.robot.session import RobotSession
 from server.sgtm.config import SGTMConfig
 from server.sgtm.context import CancelPoints, TimeBooks, TrialCancelled, TrialContext, TrialTimeout
 from server.sgtm.events import (
@@ -42,36 +41,6 @@ from server.vision.backends.base import PerceptionBackend
 from server.vision.frame import Frame
 
 Sink = Callable[[TrialEvent, Observation | None], Awaitable[None]]
-
-
-@dataclass(frozen=True)
-class TrialSpec:
-    """What a trial runs: the start state, the policy and the perception backend."""
-
-    tier: int
-    seed: int = 0
-    knot: str | None = None
-    tightness: str | None = None
-    position: str | None = None
-    separation: str | None = None
-    policy: str = "sgtm1"
-    perception: str = "classical"
-    backend: str = "sim"
-    time_cap_s: float | None = None  # None: the paper's cap for the tier
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-class TrialSession(Protocol):
-    """The backends one trial runs on: a simulated session, or the robot's drivers."""
-
-    robot: BimanualRobot
-    camera: DepthCamera
-    truth: GroundTruth | None  # the simulator's side channel; None on hardware
-    start_state: dict
-    cable_radius_m: float
-    # Optional: ``wall_profile() -> dict`` (where a simulation's wall-clock time went), added to the result.
 
 
 @dataclass
@@ -99,7 +68,7 @@ def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 
 class TrialLoop:
     """Runs one trial of ``spec`` on ``session`` and returns its scored result and full event list."""
 
-    def __init__(self, spec: TrialSpec, session: TrialSession, *, cfg: SGTMConfig | None = None,
+    def __init__(self, spec: TrialSpec, session: RobotSession, *, cfg: SGTMConfig | None = None,
                  perception: PerceptionBackend | None = None, policy: Policy | None = None,
                  sink: Sink | None = None, cancel: asyncio.Event | None = None) -> None:
         self.spec = spec
@@ -244,8 +213,7 @@ class TrialLoop:
         self.events.append(finish)
         result = compute(self.events, self.spec.tier, reason, wall)
         result.failure_modes = classify(self.events, result) if self.truth is not None else []
-        profile = getattr(self.session, "wall_profile", None)  # simulated sessions say where the wall time went
-        result.wall_profile = {**(profile() if profile is not None else {}),
+        result.wall_profile = {**self.session.wall_profile(),
                                "perception_s": round(ctx.books.perception_s, 2),
                                "planning_s": round(ctx.books.planning_s, 2)}
         finish.result = result.to_dict()
@@ -280,4 +248,4 @@ def _timing(cycle_s: float, books: TimeBooks) -> dict[str, float]:
             "perception_s": round(books.perception_s, 3), "planning_s": round(books.planning_s, 3)}
 
 
-__all__ = ["Sink", "TrialLoop", "TrialRun", "TrialSession", "TrialSpec", "scene_inputs"]
+__all__ = ["Sink", "TrialLoop", "TrialRun", "scene_inputs"]

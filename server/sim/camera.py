@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.core import Intrinsics
+
 
 @dataclass(frozen=True)
 class CameraConfig:
@@ -37,26 +39,6 @@ class CameraConfig:
             r0, c0, h, w = self.crop
             if r0 < 0 or c0 < 0 or h <= 0 or w <= 0 or r0 + h > self.height or c0 + w > self.width:
                 raise ValueError(f"crop {self.crop} does not fit the {self.width} x {self.height} frame")
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics of the delivered (possibly cropped) frame."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    @property
-    def matrix(self) -> np.ndarray:
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def to_dict(self) -> dict:
-        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "width": self.width,
-                "height": self.height}
 
 
 def _pose(position: np.ndarray, yaw: float) -> np.ndarray:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from server.core.scene import Knot, parse_choice
 from server.sim.cable import resample_polyline
 
-KNOT_KINDS = ("overhand", "figure8")
 _CUT_GAP = 0.06  # fraction of the closed knot removed at the cut, so the two exits start apart
 
 
@@ -51,13 +51,12 @@ def serpentine(length_m: float, n: int, center: tuple[float, float], width_m: fl
 
 def closed_knot(kind: str, samples: int = 600) -> np.ndarray:
     """Closed parametric knot (trefoil or figure-eight), unit scale; z in [-1, 1] carries over/under."""
+    kind = parse_choice(Knot, kind, "knot kind")
     th = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
-    if kind == "overhand":
+    if kind is Knot.OVERHAND:
         return np.stack([np.sin(th) + 2 * np.sin(2 * th), np.cos(th) - 2 * np.cos(2 * th), -np.sin(3 * th)], 1)
-    if kind == "figure8":
-        r = 2 + np.cos(2 * th)
-        return np.stack([r * np.cos(3 * th), r * np.sin(3 * th), np.sin(4 * th)], 1)
-    raise ValueError(f"unknown knot kind {kind!r}; expected one of {KNOT_KINDS}")
+    r = 2 + np.cos(2 * th)
+    return np.stack([r * np.cos(3 * th), r * np.sin(3 * th), np.sin(4 * th)], 1)
 
 
 def _crossings_2d(xy: np.ndarray, z: np.ndarray) -> list[tuple[int, int, float]]:

@@ -6,24 +6,13 @@ OPEN lets the cable go; CAGE closes the ring so the cable slides through and can
 
 from __future__ import annotations
 
-import enum
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from server.core import Arm
 from server.sim.cable import CAGE_BIT
-
-
-class Arm(enum.StrEnum):
-    LEFT = "left"
-    RIGHT = "right"
-
-
-class Grip(enum.StrEnum):
-    OPEN = "open"
-    CAGE = "cage"
-    PINCH = "pinch"
 
 
 @dataclass(frozen=True)

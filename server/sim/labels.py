@@ -11,12 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.core import Knot
 from server.sim import topology
 from server.sim.cable import CableConfig
 from server.sim.render import Capture, PixelKind
 from server.sim.topology import Topology
-
-KNOT_CLASSES = {"3_1": "overhand", "4_1": "figure8"}
 
 
 @dataclass(frozen=True)
@@ -123,7 +122,7 @@ def knot_labels(points: np.ndarray, topo: Topology, capture: Capture, cable: Cab
         puv, _ = cam.project(points[pulls])
         out.append({
             "box": [round(u0, 2), round(v0, 2), round(u1, 2), round(v1, 2)],
-            "class": KNOT_CLASSES.get(t, "other"), "score": 1.0,
+            "class": str(Knot.of_knot_type(t) or "other"), "score": 1.0,
             "pull_points": [[round(float(x), 2) for x in p] for p in puv],
             "knot_type": t, "interval_s": [round(a, 5), round(b, 5)],
             "pull_points_s_m": [round(float(s[i]), 4) for i in pulls],

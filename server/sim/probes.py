@@ -6,8 +6,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from server.core import Arm, Grip
 from server.sim import topology
-from server.sim.grippers import Arm, Grip
 from server.sim.torsion import edge_twist
 from server.sim.world import World, WorldConfig
 

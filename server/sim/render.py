@@ -16,10 +16,10 @@ import mujoco
 import numba
 import numpy as np
 
+from server.core import Arm
 from server.sim import raycast
 from server.sim.cable import CableConfig
 from server.sim.camera import Camera, CameraConfig
-from server.sim.grippers import Arm
 from server.sim.world import TableConfig, World
 
 

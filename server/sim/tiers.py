@@ -10,18 +10,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from server.core import Knot, KnotSpec, SceneSpec, Tightness, sample_spec
 from server.sim import curves, topology
 from server.sim.cable import resample_polyline
 from server.sim.world import World, WorldConfig, WorldState
-
-KNOTS = {"overhand": "3_1", "figure8": "4_1"}
-TIGHTNESS = ("loose", "dense")
-POSITIONS = ("side", "mid", "center")
-SEPARATIONS = ("near", "far")
 
 
 class StartStateError(RuntimeError):
@@ -35,7 +31,7 @@ class TierConfig:
     loose_diameter_m: tuple[float, float] = (0.12, 0.14)
     dense_diameter_m: tuple[float, float] = (0.06, 0.08)
     # Arclength of a knot per unit loop diameter: one loop (πD) plus the wraps of the knot.
-    arclength_per_diameter: dict[str, float] = field(default_factory=lambda: {"overhand": 3.6, "figure8": 4.8})
+    arclength_per_diameter: dict[Knot, float] = field(default_factory=lambda: {Knot.OVERHAND: 3.6, Knot.FIGURE8: 4.8})
     side_extra_m: tuple[float, float] = (0.08, 0.20)  # "side": free cable between the endpoint and the knot
     mid_from_end_m: float = 0.75  # knot centre this far along the cable from an endpoint
     center_from_end_m: float = 1.5
@@ -54,27 +50,6 @@ class TierConfig:
     # Where the held ends are dropped: inside the arms' reach (the YuMi reaches x <= 0.6 m at table height; the
     # camera sees to 0.84 m), as the paper's experimenters dropped them where the robot could work.
     drop_x_m: tuple[float, float] = (0.15, 0.62)
-
-
-@dataclass(frozen=True)
-class KnotSpec:
-    kind: str  # "overhand" | "figure8"
-    tightness: str  # "loose" | "dense"
-
-
-@dataclass(frozen=True)
-class SceneSpec:
-    """What a start state should contain; sampled from the seed where not overridden."""
-
-    tier: int
-    seed: int
-    knots: tuple[KnotSpec, ...] = ()
-    position: str | None = None  # tier 1
-    separation: str | None = None  # tier 2
-    from_end: int = 0  # which endpoint the position is measured from (0 = USB-A end, 1 = micro-USB end)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass
@@ -108,33 +83,6 @@ class StartState:
         }
 
 
-def _choose(value: str | None, options: tuple[str, ...], rng: np.random.Generator, what: str) -> str:
-    if value is None:
-        return str(rng.choice(options))
-    if value not in options:
-        raise ValueError(f"unknown {what} {value!r}; expected one of {', '.join(options)}")
-    return value
-
-
-def sample_spec(tier: int, seed: int, knot: str | None = None, tightness: str | None = None,
-                position: str | None = None, separation: str | None = None) -> SceneSpec:
-    """The scene a (tier, seed) stands for; overrides fix any choice."""
-    if tier not in (0, 1, 2):
-        raise ValueError(f"tier must be 0, 1 or 2, got {tier}")
-    rng = np.random.default_rng([seed, tier, 7])
-    kinds = tuple(KNOTS)
-    if tier == 0:
-        return SceneSpec(tier=0, seed=seed)
-    tight = _choose(tightness, TIGHTNESS, rng, "tightness")
-    from_end = int(rng.integers(0, 2))
-    if tier == 1:
-        k = _choose(knot, kinds, rng, "knot")
-        return SceneSpec(1, seed, (KnotSpec(k, tight),), position=_choose(position, POSITIONS, rng, "position"),
-                         from_end=from_end)
-    ks = tuple(KnotSpec(_choose(knot, kinds, rng, "knot"), tight) for _ in range(2))
-    return SceneSpec(2, seed, ks, separation=_choose(separation, SEPARATIONS, rng, "separation"), from_end=from_end)
-
-
 # ------------------------------------------------------------------------------------------ layouts
 @dataclass
 class _Core:
@@ -152,7 +100,7 @@ class _Core:
 
 def _core(spec: KnotSpec, heading: float, cfg: TierConfig, r: float, rng: np.random.Generator) -> _Core:
     """A knot core centred on the origin with its exits toward ``heading``."""
-    lo, hi = cfg.loose_diameter_m if spec.tightness == "loose" else cfg.dense_diameter_m
+    lo, hi = cfg.loose_diameter_m if spec.tightness is Tightness.LOOSE else cfg.dense_diameter_m
     diameter = rng.uniform(lo, hi)
     local = curves.knot_core_of_length(spec.kind, cfg.arclength_per_diameter[spec.kind] * diameter, r)
     # Local exits leave toward +y; turn them toward ``heading``.
@@ -310,7 +258,7 @@ def _tier0_layout(L: float, r: float, center: np.ndarray, cfg: TierConfig, rng: 
 
 # ------------------------------------------------------------------------------------------- checks
 def _expected_types(spec: SceneSpec) -> list[str]:
-    return sorted(KNOTS[k.kind] for k in spec.knots)
+    return sorted(k.kind.knot_type for k in spec.knots)
 
 
 def _in_workspace(points: np.ndarray, wcfg: WorldConfig) -> bool:

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.core import Arm, Grip, Knot
 from server.sim import curves, tiers, topology
 from server.sim.cable import resample_polyline
-from server.sim.grippers import Arm, Grip
 from server.sim.world import World, WorldConfig
 
 VIEW_KINDS = ("knot", "loop", "endpoint", "straight")
@@ -73,7 +73,7 @@ def _layout(kind: str, seed: int, knot: str | None, world: World, rng: np.random
     where the knot or loop begins in the tracing direction)."""
     length = world.cfg.cable.length_m
     if kind == "knot":
-        knot = knot or str(rng.choice(["overhand", "figure8"]))
+        knot = knot or str(rng.choice([k.value for k in Knot]))
         state = tiers.generate(1, seed, knot=knot, tightness="dense", position="center", world=world)
         a, b, _ = state.topology.intervals[0]
         lead = rng.uniform(*cfg.lead_m)

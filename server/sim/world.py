@@ -9,11 +9,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from server.core import Arm, Grip, MotionResult
 from server.sim.cable import TABLE_BIT, CableConfig, CableIndex, add_connectors, flexcomp_xml
 from server.sim.curves import serpentine
 from server.sim.grippers import (
-    Arm,
-    Grip,
     GripperConfig,
     GripperHandle,
     actuator_xml,
@@ -58,17 +57,6 @@ class WorldConfig:
     # a settled cable crept 18.7 mm in 3 s with pyramidal cones, 1.2 mm with these).
     cone: str = "elliptic"
     impratio: float = 10.0
-
-
-@dataclass(frozen=True)
-class MotionReport:
-    """What a simulated gripper motion did."""
-
-    completed: bool
-    stopped_by_force: bool
-    duration_s: float
-    peak_force_n: dict[Arm, float]
-    stopped_arm: Arm | None = None
 
 
 @dataclass(frozen=True)
@@ -354,7 +342,7 @@ class World:
         self.grips[arm] = grip
 
     def grasp(self, arm: Arm, grip: Grip, *, s: float | None = None, point: np.ndarray | None = None,
-              speed_mps: float = 0.3, approach_m: float = 0.05) -> MotionReport:
+              speed_mps: float = 0.3, approach_m: float = 0.05) -> MotionResult:
         """Move a gripper onto the cable and close it: at arclength fraction ``s`` or nearest ``point``.
 
         The gripper comes down from ``approach_m`` above, jaws aligned with the cable (passage axis along the
@@ -371,8 +359,8 @@ class World:
         r1 = self.move({arm: above}, speed_mps)
         r2 = self.move({arm: np.array([*target, yaw])}, min(speed_mps, 0.15))
         self.set_grip(arm, grip)
-        return MotionReport(True, False, r1.duration_s + r2.duration_s,
-                            {a: max(r1.peak_force_n[a], r2.peak_force_n[a]) for a in Arm})
+        return MotionResult(True, False, r1.duration_s + r2.duration_s,
+                            peak_force_n={a: max(r1.peak_force_n[a], r2.peak_force_n[a]) for a in Arm})
 
     def _couple_twist(self, arm: Arm, i: int) -> None:
         """Hold the twist of the pinched edge; tie it to the wrist angle while that edge is near vertical, where
@@ -429,7 +417,7 @@ class World:
         sample_dt_s: float,
         force_limit_n: float | None = None,
         settle_s: float = 0.15,
-    ) -> MotionReport:
+    ) -> MotionResult:
         """Follow per-arm setpoint sequences (T x 4: x, y, z, yaw) sampled every ``sample_dt_s``.
 
         With a force limit the motion stops, holding position, when the cable's load on either gripper exceeds it
@@ -462,9 +450,9 @@ class World:
                 self.set_target(arm, sp[i])
             if self.advance(sample_dt_s, check):
                 self.hold()
-                return MotionReport(False, True, self.time - t0, peak, stopped_arm=tripped[0])
+                return MotionResult(False, True, self.time - t0, peak_force_n=peak, stopped_arm=tripped[0])
         self.settle(settle_s)
-        return MotionReport(True, False, self.time - t0, peak)
+        return MotionResult(True, False, self.time - t0, peak_force_n=peak)
 
     def hold(self) -> None:
         """Freeze every gripper where it is (a safe stop)."""
@@ -478,7 +466,7 @@ class World:
         speed_mps: float = 0.3,
         force_limit_n: float | None = None,
         wrist_speed_rps: float = 6.0,
-    ) -> MotionReport:
+    ) -> MotionResult:
         """Linear synchronized motion of the given grippers to (x, y, z[, yaw]) targets at a TCP speed."""
         start = {a: self.gripper_pose(a) for a in targets}
         goal = {}

@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from server.vision.frame import CameraModel, Frame
+from server.core import CameraModel
+from server.vision.frame import Frame
 from server.vision.percept import Percept
 
 

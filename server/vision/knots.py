@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from server.core import Knot
 from server.vision.frame import Frame
 from server.vision.percept import KnotDetection
 from server.vision.skeleton import ends, junctions
@@ -157,7 +158,7 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig = K
         if max(u1 - u0, v1 - v0) > cfg.max_box_px:
             continue
         box = (float(max(0, u0)), float(max(0, v0)), float(min(w - 1, u1)), float(min(h - 1, v1)))
-        cls = "figure8" if len(group) >= cfg.figure8_crossings else "overhand"
+        cls = Knot.FIGURE8 if len(group) >= cfg.figure8_crossings else Knot.OVERHAND
         pulls = _pull_points(allpix[len(group):], centres[group], cfg)
         if pulls is None:
             c = centres[group].mean(axis=0)

@@ -17,7 +17,7 @@ _NB8 = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
 
 @dataclass(frozen=True)
-class TracingConfig:
+class VisualTracingConfig:
     frontier_box_px: int = 12  # paper: stop when the frontier's bounding box side exceeds 12 px
     backoff_px: float = 100.0  # paper: back-track 100 px from the crossing
     # Ours: skip the bleed test until the search has left the start (a plug is ~12 px across, so the first
@@ -54,7 +54,8 @@ def _at_arclength(path: np.ndarray, s: np.ndarray, target: float) -> np.ndarray:
     return path[k]
 
 
-def trace(mask: np.ndarray, endpoint_px: tuple[float, float], cfg: TracingConfig = TracingConfig()) -> TraceResult:
+def trace(mask: np.ndarray, endpoint_px: tuple[float, float],
+          cfg: VisualTracingConfig = VisualTracingConfig()) -> TraceResult:
     """Trace the cable mask from ``endpoint_px`` (u, v); raises ValueError if no cable is near the endpoint."""
     start = _snap(mask, endpoint_px, cfg.snap_radius_px)
     if start is None:

@@ -15,9 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from server.robot.protocols import BimanualRobot, GroundTruth
-from server.robot.types import Observation
-from server.sgtm.events import TrialEvent
+from server.core import Observation, RobotState
 
 SceneUpdate = dict[str, Any]
 log = logging.getLogger("sgtm.viz")
@@ -77,45 +75,48 @@ def _box_points(obs: Observation, box: Any) -> np.ndarray:
 
 
 class SceneFeed:
-    """Turns each event of a trial into one scene update. Keeps the last capture, so detections (logged in
-    pixels) can be placed in 3-D. The array work runs on a thread."""
+    """Turns each event of a trial (as the JSON dict it is stored as) into one scene update. Keeps the last
+    capture, so detections (logged in pixels) can be placed in 3-D. The array work runs on a thread."""
 
-    def __init__(self, robot: BimanualRobot, truth: GroundTruth | None = None, cfg: FeedConfig = FeedConfig()) -> None:
-        self.robot, self.truth, self.cfg = robot, truth, cfg
+    def __init__(self, cfg: FeedConfig = FeedConfig()) -> None:
+        self.cfg = cfg
         self._obs: dict[int, Observation] = {}
         self.failures = 0
 
-    async def send(self, event: TrialEvent, obs: Observation | None, to: Callable[[SceneUpdate], None]) -> None:
+    async def send(self, event: dict, obs: Observation | None, state: RobotState, cable: np.ndarray | None,
+                   to: Callable[[SceneUpdate], None]) -> None:
         """Build the update and hand it on; a failure is logged and never reaches the trial (the 3-D view is a
         convenience: a trial must not stop or count a fault because of it)."""
         try:
-            to(await self.update(event, obs))
+            to(await self.update(event, obs, state, cable))
         except Exception:
             self.failures += 1
             if self.failures == 1:
-                log.exception("3-D view update failed on %s; the trial goes on", event.type)
+                log.exception("3-D view update failed on %s; the trial goes on", event.get("type"))
 
-    async def update(self, event: TrialEvent, obs: Observation | None) -> SceneUpdate:
-        up: SceneUpdate = {"t": float(event.t), "type": event.type}
+    async def update(self, event: dict, obs: Observation | None, state: RobotState,
+                     cable: np.ndarray | None = None) -> SceneUpdate:
+        """One update: the event's detections, crop or primitive, the grippers of ``state`` and, on the
+        simulator, the ``cable`` polyline."""
+        kind = event.get("type", "")
+        up: SceneUpdate = {"t": float(event.get("t", 0.0)), "type": kind}
         if obs is not None:
             self._obs = {obs.frame_id: obs}  # detections refer to the capture just before them
             up["cloud"] = await asyncio.to_thread(downsample_cloud, obs, self.cfg.max_cloud_points,
                                                   self.cfg.raised_m)
-        d = event.model_dump(mode="json")
-        last = self._obs.get(int(d.get("frame_id", -1)))
-        if event.type == "perceived" and last is not None:
-            up["detections"] = await asyncio.to_thread(self._detections, d, last)
-        if event.type == "stop_checked":
-            up["crop"] = {"corners_m": d.get("crop", {}).get("corners_m", []),
-                          "decision": d.get("result", {}).get("decision", "")}
-        if event.type in ("action_started", "action_finished"):
-            up["primitive"] = d.get("primitive") if event.type == "action_started" else None
-        st = await self.robot.state()
-        up["grippers"] = {arm.value: {"position": list(st.poses[arm].position), "wxyz": list(st.poses[arm].wxyz),
-                                      "grip": st.grips[arm].value, "holding": bool(st.holding.get(arm, False))}
-                          for arm in st.poses}
-        if self.truth is not None:
-            up["cable"] = np.asarray(self.truth.cable_points(), dtype=np.float32)[:: self.cfg.cable_stride]
+        last = self._obs.get(int(event.get("frame_id", -1)))
+        if kind == "perceived" and last is not None:
+            up["detections"] = await asyncio.to_thread(self._detections, event, last)
+        if kind == "stop_checked":
+            up["crop"] = {"corners_m": event.get("crop", {}).get("corners_m", []),
+                          "decision": event.get("result", {}).get("decision", "")}
+        if kind in ("action_started", "action_finished"):
+            up["primitive"] = event.get("primitive") if kind == "action_started" else None
+        up["grippers"] = {arm.value: {"position": list(state.poses[arm].position),
+                                      "wxyz": list(state.poses[arm].wxyz), "grip": state.grips[arm].value,
+                                      "holding": bool(state.holding.get(arm, False))} for arm in state.poses}
+        if cable is not None:
+            up["cable"] = np.asarray(cable, dtype=np.float32)[:: self.cfg.cable_stride]
         return up
 
     def _detections(self, d: dict, obs: Observation) -> dict:

@@ -7,7 +7,8 @@ import httpx
 from sqlalchemy import select
 
 from server.db.models import ApiToken, User, UserSession
-from tests.api.conftest import Api, running_app
+from tests.helpers.api import Api, running_app
+from tests.helpers.db import ONLY_SQLITE
 
 
 async def test_login_session_me_and_logout(api: Api) -> None:
@@ -83,8 +84,9 @@ async def test_last_admin_cannot_be_demoted(api: Api) -> None:
     assert r.status_code == 409 and "last active admin" in r.json()["detail"]
 
 
-async def test_failed_logins_are_rate_limited(sqlite_api: Api) -> None:
-    c = httpx.AsyncClient(transport=sqlite_api.client._transport, base_url="http://testserver")
+@ONLY_SQLITE
+async def test_failed_logins_are_rate_limited(api: Api) -> None:
+    c = httpx.AsyncClient(transport=api.client._transport, base_url="http://testserver")
     codes = [(await c.post("/api/auth/login", json={"username": "viewer", "password": "wrong"})).status_code
              for _ in range(7)]
     assert codes[:5] == [401] * 5 and codes[5:] == [429, 429]
@@ -96,27 +98,29 @@ async def test_failed_logins_are_rate_limited(sqlite_api: Api) -> None:
     await c.aclose()
 
 
-async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp_path, sqlite_url) -> None:
+@ONLY_SQLITE
+async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp_path, db_url) -> None:
     from asgi_lifespan import LifespanManager
 
     from server.app import create_app
     from server.config import Settings
 
     said: list[str] = []
-    app = create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url, run_jobs=False),
+    app = create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False),
                      announce=said.append)
     async with LifespanManager(app) as mgr:
         pw = said[0].split("password ")[1].split(" ")[0]
         async with httpx.AsyncClient(transport=httpx.ASGITransport(app=mgr.app), base_url="http://t") as c:
             assert (await c.post("/api/auth/login", json={"username": "admin", "password": pw})).status_code == 200
-    async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=sqlite_url,
+    async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=db_url,
                                                    run_jobs=False), announce=said.append)):
         assert len(said) == 2  # the second start announces the reset command, not a password
     assert len(said) == 2 and pw not in said[1] and "set-password" in said[1]  # never printed again
 
 
-async def test_health_needs_no_auth(tmp_path, sqlite_url) -> None:
-    async with running_app(tmp_path / "d", sqlite_url, run_jobs=False) as (_app, c):
+@ONLY_SQLITE
+async def test_health_needs_no_auth(tmp_path, db_url) -> None:
+    async with running_app(tmp_path / "d", db_url, run_jobs=False) as (_app, c):
         r = await c.get("/api/health")
         assert r.status_code == 200  # a web-only process (no runner here) is healthy
         body = r.json()
@@ -135,10 +139,11 @@ async def test_a_down_scoped_token_cannot_mint_a_stronger_one(api: Api) -> None:
     assert (await c.get("/api/users", headers=ch)).status_code == 403
 
 
-async def test_parallel_guesses_do_not_pass_the_throttle(sqlite_api: Api) -> None:
+@ONLY_SQLITE
+async def test_parallel_guesses_do_not_pass_the_throttle(api: Api) -> None:
     import asyncio
 
-    c = httpx.AsyncClient(transport=sqlite_api.client._transport, base_url="http://testserver")
+    c = httpx.AsyncClient(transport=api.client._transport, base_url="http://testserver")
     rs = await asyncio.gather(*(c.post("/api/auth/login", json={"username": "admin", "password": f"guess{i}"})
                                 for i in range(12)))
     codes = sorted(r.status_code for r in rs)
@@ -157,7 +162,8 @@ async def test_a_new_password_ends_open_sessions(api: Api) -> None:
     assert (await api.client.get("/api/me", headers=api.auth("viewer"))).status_code == 200  # tokens stay
 
 
-async def test_duplicate_username_is_409(sqlite_api: Api) -> None:
-    r = await sqlite_api.client.post("/api/users", json={"username": "viewer", "password": "password123"},
-                                     headers=sqlite_api.auth("admin"))
+@ONLY_SQLITE
+async def test_duplicate_username_is_409(api: Api) -> None:
+    r = await api.client.post("/api/users", json={"username": "viewer", "password": "password123"},
+                                     headers=api.auth("admin"))
     assert r.status_code == 409

@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from server.bench.service_process import LiveServer, start, wait_for
+from server.testing.live_server import LiveServer, start, wait_for
 
 pytestmark = pytest.mark.slow
 

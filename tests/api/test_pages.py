@@ -9,10 +9,11 @@ import httpx
 import pytest
 from sqlalchemy import update
 
-from server.api.trial_views import new_trial
 from server.db.models import FailureRecord, FailureSource, Job, JobStatus, Trial
+from server.jobs.launch import new_trial
 from server.sgtm.metrics import TrialResult
-from tests.api.conftest import Api
+from tests.helpers.api import Api
+from tests.helpers.db import ONLY_SQLITE
 
 PAGES = ["/trials", "/trials/new", "/trials/1", "/metrics", "/viewer/"]
 
@@ -53,28 +54,31 @@ async def _finish(api: Api, trial_id: int, result: dict) -> None:
 
 
 @pytest.mark.parametrize("path", PAGES)
-async def test_pages_redirect_to_the_login_when_signed_out(sqlite_api: Api, path: str) -> None:
-    r = await sqlite_api.client.get(path)
+@ONLY_SQLITE
+async def test_pages_redirect_to_the_login_when_signed_out(api: Api, path: str) -> None:
+    r = await api.client.get(path)
     assert r.status_code == 303
     assert r.headers["location"].startswith("/login")
 
 
-async def test_the_login_page_is_public_and_never_redirects_off_site(sqlite_api: Api) -> None:
-    r = await sqlite_api.client.get("/login", params={"next": "//evil.example/x"})
+@ONLY_SQLITE
+async def test_the_login_page_is_public_and_never_redirects_off_site(api: Api) -> None:
+    r = await api.client.get("/login", params={"next": "//evil.example/x"})
     assert r.status_code == 200
     assert 'data-next="/trials"' in r.text
     assert re.search(r'<label for="username">Username</label>', r.text)
     assert re.search(r'<label for="password">Password</label>', r.text)
     assert ">Sign in</button>" in r.text
-    assert (await sqlite_api.client.get("/static/vendor/htmx/htmx.min.js")).status_code == 200
-    ok = await sqlite_api.client.get("/login", params={"next": "/trials/5"})
+    assert (await api.client.get("/static/vendor/htmx/htmx.min.js")).status_code == 200
+    ok = await api.client.get("/login", params={"next": "/trials/5"})
     assert 'data-next="/trials/5"' in ok.text
 
 
-async def test_a_viewer_is_offered_no_launch_or_cancel(sqlite_api: Api) -> None:
-    (tid,) = await _add_trials(sqlite_api, 1)
-    viewer = await _cookie_client(sqlite_api, "viewer")
-    operator = await _cookie_client(sqlite_api, "operator")
+@ONLY_SQLITE
+async def test_a_viewer_is_offered_no_launch_or_cancel(api: Api) -> None:
+    (tid,) = await _add_trials(api, 1)
+    viewer = await _cookie_client(api, "viewer")
+    operator = await _cookie_client(api, "operator")
     try:
         page = (await viewer.get("/trials")).text
         assert 'href="/trials"' in page and 'href="/metrics"' in page
@@ -96,11 +100,12 @@ async def test_a_viewer_is_offered_no_launch_or_cancel(sqlite_api: Api) -> None:
         await operator.aclose()
 
 
-async def test_500_trials_page_and_filter(sqlite_api: Api) -> None:
-    ids = await _add_trials(sqlite_api, 480)
-    ids += await _add_trials(sqlite_api, 20, perception="oracle")
-    await _finish(sqlite_api, ids[0], _result(1, True, True, []))
-    c = await _cookie_client(sqlite_api, "viewer")
+@ONLY_SQLITE
+async def test_500_trials_page_and_filter(api: Api) -> None:
+    ids = await _add_trials(api, 480)
+    ids += await _add_trials(api, 20, perception="oracle")
+    await _finish(api, ids[0], _result(1, True, True, []))
+    c = await _cookie_client(api, "viewer")
     try:
         first = await c.get("/trials")
         assert "500 trials · page 1 of 10" in first.text
@@ -121,12 +126,13 @@ async def test_500_trials_page_and_filter(sqlite_api: Api) -> None:
         await c.aclose()
 
 
-async def test_metrics_page_shows_ours_beside_the_papers(sqlite_api: Api) -> None:
-    ids = await _add_trials(sqlite_api, 3, tightness="loose")
-    await _finish(sqlite_api, ids[0], _result(1, True, True, []))
-    await _finish(sqlite_api, ids[1], _result(1, True, False, ["C"]))
-    await _finish(sqlite_api, ids[2], _result(1, False, False, ["A", "C"]))
-    c = await _cookie_client(sqlite_api, "viewer")
+@ONLY_SQLITE
+async def test_metrics_page_shows_ours_beside_the_papers(api: Api) -> None:
+    ids = await _add_trials(api, 3, tightness="loose")
+    await _finish(api, ids[0], _result(1, True, True, []))
+    await _finish(api, ids[1], _result(1, True, False, ["C"]))
+    await _finish(api, ids[2], _result(1, False, False, ["A", "C"]))
+    c = await _cookie_client(api, "viewer")
     try:
         page = (await c.get("/metrics")).text
         assert "3 finished trials" in page
@@ -140,12 +146,13 @@ async def test_metrics_page_shows_ours_beside_the_papers(sqlite_api: Api) -> Non
         await c.aclose()
 
 
-async def test_user_text_is_escaped_on_the_trial_page(sqlite_api: Api) -> None:
-    (tid,) = await _add_trials(sqlite_api, 1)
-    r = await sqlite_api.client.post(f"/api/trials/{tid}/failures", headers=sqlite_api.auth("operator"),
+@ONLY_SQLITE
+async def test_user_text_is_escaped_on_the_trial_page(api: Api) -> None:
+    (tid,) = await _add_trials(api, 1)
+    r = await api.client.post(f"/api/trials/{tid}/failures", headers=api.auth("operator"),
                                      json={"mode": "B", "note": "</script><script>alert(1)</script>"})
     assert r.status_code == 201
-    c = await _cookie_client(sqlite_api, "viewer")
+    c = await _cookie_client(api, "viewer")
     try:
         page = (await c.get(f"/trials/{tid}")).text
         assert "<script>alert(1)" not in page
@@ -154,9 +161,10 @@ async def test_user_text_is_escaped_on_the_trial_page(sqlite_api: Api) -> None:
         await c.aclose()
 
 
-async def test_the_viewer_page_and_recordings_need_auth(sqlite_api: Api) -> None:
-    (tid,) = await _add_trials(sqlite_api, 1)
-    c = await _cookie_client(sqlite_api, "viewer")
+@ONLY_SQLITE
+async def test_the_viewer_page_and_recordings_need_auth(api: Api) -> None:
+    (tid,) = await _add_trials(api, 1)
+    c = await _cookie_client(api, "viewer")
     try:
         page = await c.get("/viewer/")
         assert page.status_code == 200 and "SandboxWorker" in page.text and "Viser" in page.text
@@ -164,7 +172,7 @@ async def test_the_viewer_page_and_recordings_need_auth(sqlite_api: Api) -> None
         assert state == {"live": False, "closing": False, "clients": 0, "recording": None,
                          "websocket_path": None, "replay_path": None}
         assert (await c.get(f"/api/trials/{tid}/scene.viser")).status_code == 404
-        bad = await sqlite_api.client.get(f"/viewer/recordings/{tid}.viser", params={"ticket": "1.1.9999999999.x"})
+        bad = await api.client.get(f"/viewer/recordings/{tid}.viser", params={"ticket": "1.1.9999999999.x"})
         assert bad.status_code == 403
     finally:
         await c.aclose()
@@ -172,23 +180,26 @@ async def test_the_viewer_page_and_recordings_need_auth(sqlite_api: Api) -> None
 
 @pytest.mark.parametrize("target", ["//evil.example/x", "/\\evil.example", "/\t/evil.example", "https://evil.example",
                                     "/%0a/x y"])
-async def test_login_next_never_leaves_the_site(sqlite_api: Api, target: str) -> None:
-    r = await sqlite_api.client.get("/login", params={"next": target})
+@ONLY_SQLITE
+async def test_login_next_never_leaves_the_site(api: Api, target: str) -> None:
+    r = await api.client.get("/login", params={"next": target})
     assert 'data-next="/trials"' in r.text
     assert r.headers["x-frame-options"] == "SAMEORIGIN" and "frame-ancestors 'self'" in r.headers[
         "content-security-policy"]
 
 
-async def test_a_form_login_without_script_never_puts_the_password_in_a_url(sqlite_api: Api) -> None:
-    page = (await sqlite_api.client.get("/login")).text
+@ONLY_SQLITE
+async def test_a_form_login_without_script_never_puts_the_password_in_a_url(api: Api) -> None:
+    page = (await api.client.get("/login")).text
     assert 'method="post" action="/login"' in page
-    r = await sqlite_api.client.post("/login", data={"username": "admin", "password": "x"})
+    r = await api.client.post("/login", data={"username": "admin", "password": "x"})
     assert r.status_code == 400 and "needs JavaScript" in r.text
 
 
-async def test_empty_filters_mean_any(sqlite_api: Api) -> None:
-    await _add_trials(sqlite_api, 3)
-    c = await _cookie_client(sqlite_api, "viewer")
+@ONLY_SQLITE
+async def test_empty_filters_mean_any(api: Api) -> None:
+    await _add_trials(api, 3)
+    c = await _cookie_client(api, "viewer")
     try:
         r = await c.get("/trials", params={"status": "", "tier": "", "policy": "", "perception": "", "backend": ""})
         assert r.status_code == 200 and "3 trials" in r.text
@@ -199,13 +210,15 @@ async def test_empty_filters_mean_any(sqlite_api: Api) -> None:
         await c.aclose()
 
 
-async def test_a_background_refresh_after_the_session_ends_is_sent_to_the_login(sqlite_api: Api) -> None:
-    r = await sqlite_api.client.get("/trials", params={"page": 2}, headers={"HX-Request": "true"})
+@ONLY_SQLITE
+async def test_a_background_refresh_after_the_session_ends_is_sent_to_the_login(api: Api) -> None:
+    r = await api.client.get("/trials", params={"page": 2}, headers={"HX-Request": "true"})
     assert r.status_code == 401 and r.headers["hx-redirect"] == "/login?next=%2Ftrials%3Fpage%3D2"
 
 
-async def test_the_viewer_page_is_sandboxed_and_only_points_at_this_service(sqlite_api: Api) -> None:
-    c = await _cookie_client(sqlite_api, "viewer")
+@ONLY_SQLITE
+async def test_the_viewer_page_is_sandboxed_and_only_points_at_this_service(api: Api) -> None:
+    c = await _cookie_client(api, "viewer")
     try:
         own = await c.get("/viewer/", params={"websocket": "ws://testserver/viewer/ws/3?ticket=x"})
         assert own.status_code == 200
@@ -225,7 +238,8 @@ async def test_the_viewer_page_is_sandboxed_and_only_points_at_this_service(sqli
 PUBLIC_PAGES = {("GET", "/login"), ("POST", "/login")}
 
 
-async def test_every_page_outside_the_api_needs_a_sign_in(sqlite_api: Api) -> None:
+@ONLY_SQLITE
+async def test_every_page_outside_the_api_needs_a_sign_in(api: Api) -> None:
     """The routes the OpenAPI matrix does not see (the dashboard's pages, the viewer page and its recordings):
     signed out, each one redirects to the login or refuses; only the login is public (and the static CSS/JS)."""
     from fastapi.routing import APIRoute
@@ -241,7 +255,7 @@ async def test_every_page_outside_the_api_needs_a_sign_in(sqlite_api: Api) -> No
             if (method, route.path) in PUBLIC_PAGES:
                 continue
             path = route.path.replace("{trial_id}", "1")
-            r = await sqlite_api.client.request(method, path)
+            r = await api.client.request(method, path)
             assert r.status_code in (303, 401, 403), (method, path, r.status_code)
             if r.status_code == 303:
                 assert r.headers["location"].startswith(("/login", "/trials")), (method, path)

@@ -6,7 +6,8 @@ import re
 
 import pytest
 
-from tests.api.conftest import ROLES, Api
+from tests.helpers.api import ROLES, Api
+from tests.helpers.db import ONLY_SQLITE
 
 PUBLIC = {("POST", "/api/auth/login"), ("GET", "/api/health")}
 # the least role each route admits
@@ -47,8 +48,9 @@ def _routes(app) -> set[tuple[str, str]]:
     return {(m.upper(), path) for path, ops in app.openapi()["paths"].items() for m in ops}
 
 
-def test_every_route_is_in_the_matrix(sqlite_api: Api) -> None:
-    assert _routes(sqlite_api.app) == set(NEEDS) | PUBLIC
+@ONLY_SQLITE
+def test_every_route_is_in_the_matrix(api: Api) -> None:
+    assert _routes(api.app) == set(NEEDS) | PUBLIC
 
 
 @pytest.mark.parametrize("role", [None, *ROLES])

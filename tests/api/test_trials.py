@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from server.jobs.ingest import TrialIngest
 from server.sgtm.metrics import TrialResult
-from tests.api.conftest import Api
+from tests.helpers.api import Api
 
 
 def _result(tier: int, untangled: bool, modes: list[str]) -> dict:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from tests.api.conftest import Api
+from tests.helpers.api import Api
+from tests.helpers.db import ONLY_SQLITE
 
 BAD_TRIALS = [
     ({"tier": 3}, "tier"),
@@ -28,14 +29,16 @@ BAD_TRIALS = [
 
 
 @pytest.mark.parametrize(("body", "field"), BAD_TRIALS)
-async def test_bad_trial_is_422_naming_the_field(sqlite_api: Api, body: dict, field: str) -> None:
-    r = await sqlite_api.client.post("/api/trials", json=body, headers=sqlite_api.auth("operator"))
+@ONLY_SQLITE
+async def test_bad_trial_is_422_naming_the_field(api: Api, body: dict, field: str) -> None:
+    r = await api.client.post("/api/trials", json=body, headers=api.auth("operator"))
     assert r.status_code == 422, r.text
     assert field in r.json()["detail"]
 
 
-async def test_requests_that_are_not_json_or_too_big(sqlite_api: Api) -> None:
-    c, h = sqlite_api.client, sqlite_api.auth("operator")
+@ONLY_SQLITE
+async def test_requests_that_are_not_json_or_too_big(api: Api) -> None:
+    c, h = api.client, api.auth("operator")
     r = await c.post("/api/trials", content=b"{not json", headers={**h, "Content-Type": "application/json"})
     assert r.status_code == 422 and "JSON" in r.json()["detail"]
     r = await c.post("/api/trials", json=[1, 2], headers=h)
@@ -69,9 +72,10 @@ async def test_unknown_ids_and_out_of_range_parameters(api: Api) -> None:
     assert r.status_code == 422 and "per_tier" in r.json()["detail"]
 
 
-async def test_robot_trial_on_a_simulator_only_service_is_409(sqlite_api: Api) -> None:
-    r = await sqlite_api.client.post("/api/trials", json={"tier": 1, "backend": "robot"},
-                                     headers=sqlite_api.auth("operator"))
+@ONLY_SQLITE
+async def test_robot_trial_on_a_simulator_only_service_is_409(api: Api) -> None:
+    r = await api.client.post("/api/trials", json={"tier": 1, "backend": "robot"},
+                                     headers=api.auth("operator"))
     assert r.status_code == 409 and "--backend robot" in r.json()["detail"]
 
 
@@ -89,19 +93,20 @@ async def test_event_cursor_and_text_edge_cases(api: Api) -> None:
     assert r.status_code == 422 and "username" in r.json()["detail"]
 
 
-async def test_chunked_bodies_over_the_limit_are_413(sqlite_api: Api) -> None:
+@ONLY_SQLITE
+async def test_chunked_bodies_over_the_limit_are_413(api: Api) -> None:
     async def chunks():
         for _ in range(40):
             yield b"x" * 50_000
 
-    r = await sqlite_api.client.post("/api/trials", content=chunks(),
-                                     headers={**sqlite_api.auth("operator"), "Content-Type": "application/json"})
+    r = await api.client.post("/api/trials", content=chunks(),
+                                     headers={**api.auth("operator"), "Content-Type": "application/json"})
     assert r.status_code == 413
 
     async def small():
         yield b'{"tier": 0, '
         yield b'"seed": 1}'
 
-    r = await sqlite_api.client.post("/api/trials", content=small(),
-                                     headers={**sqlite_api.auth("operator"), "Content-Type": "application/json"})
+    r = await api.client.post("/api/trials", content=small(),
+                                     headers={**api.auth("operator"), "Content-Type": "application/json"})
     assert r.status_code == 201, r.text

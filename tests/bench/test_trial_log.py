@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from server.bench import trial_log
-from server.sgtm.trial import TrialSpec
+from server.core import TrialSpec
 
 SGTM = [sys.executable, "-m", "server.cli"]
 

@@ -12,7 +12,7 @@ import httpx
 import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
-from server.bench.service_process import ADMIN_PASSWORD, LiveServer, start
+from server.testing.live_server import LiveServer, start
 
 CHROMIUM = os.environ.get("SGTM_CHROMIUM", "/usr/bin/chromium")
 ARTIFACTS = Path(os.environ.get("SGTM_TEST_ARTIFACTS", Path(__file__).resolve().parents[2] / "test-artifacts"))
@@ -60,11 +60,3 @@ def shots() -> Path:
     d = ARTIFACTS / "screenshots"
     d.mkdir(parents=True, exist_ok=True)
     return d
-
-
-def sign_in(page, url: str, username: str = "admin", password: str = ADMIN_PASSWORD) -> None:
-    page.goto(f"{url}/login")
-    page.get_by_label("Username").fill(username)
-    page.get_by_label("Password").fill(password)
-    page.get_by_role("button", name="Sign in").click()
-    page.wait_for_url(f"{url}/trials")

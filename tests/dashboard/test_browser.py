@@ -11,8 +11,8 @@ import httpx
 import pytest
 from playwright.sync_api import Page, expect
 
-from server.bench.service_process import LiveServer, wait_for
-from tests.dashboard.conftest import sign_in
+from server.testing.live_server import LiveServer, wait_for
+from tests.helpers.browser import sign_in
 
 pytestmark = pytest.mark.slow
 FINAL = re.compile(r"succeeded|failed|cancelled|interrupted")

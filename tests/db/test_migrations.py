@@ -10,6 +10,7 @@ from sqlalchemy import inspect
 
 from server.db.engine import make_engine
 from server.db.migrate import alembic_config, current, downgrade, upgrade
+from tests.helpers.db import ONLY_SQLITE
 
 TABLES = {"users", "user_sessions", "api_tokens", "jobs", "batches", "trials", "trial_events", "frames",
           "failure_records", "label_sets", "images", "annotations", "models"}
@@ -36,11 +37,12 @@ def test_upgrade_matches_models_and_round_trips(db_url: str) -> None:
     assert current(db_url) == "0001"
 
 
-def test_sqlite_runs_in_wal_mode_with_foreign_keys(sqlite_url: str, tmp_path) -> None:
-    upgrade(sqlite_url)
+@ONLY_SQLITE
+def test_sqlite_runs_in_wal_mode_with_foreign_keys(db_url: str, tmp_path) -> None:
+    upgrade(db_url)
 
     async def pragmas() -> tuple[str, int]:
-        engine = make_engine(sqlite_url)
+        engine = make_engine(db_url)
         try:
             async with engine.connect() as conn:
                 jm = (await conn.exec_driver_sql("PRAGMA journal_mode")).scalar()

@@ -5,13 +5,12 @@ and the database is sound."""
 from __future__ import annotations
 
 import sqlite3
-import time
 from pathlib import Path
 
 import httpx
 import pytest
 
-from server.bench.service_process import start, wait_for
+from server.testing.live_server import start, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -58,8 +57,11 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
             wait_for(lambda: c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "cancelled", 90, "cancel")
         else:
             assert "interrupted" in trial["error"] and trial["attempt"] == 1
-            time.sleep(2)
-            assert c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "interrupted"  # not retried
+            # Not retried: a trial queued after it is claimed (claims go by priority, then age), and it stays put.
+            later = c.post("/api/trials", json={"tier": 0, "seed": 1, "time_cap_s": 60}, headers=h).json()["id"]
+            wait_for(lambda: c.get(f"/api/trials/{later}", headers=h).json()["status"] != "queued", 120,
+                     "the runner to claim a later trial")
+            assert c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "interrupted"
         assert c.get("/api/health").json()["status"] == "ok"
     finally:
         srv.stop()

@@ -7,9 +7,11 @@ import asyncio
 
 import pytest
 
-from server.jobs.robot_backend import RobotSession
+from server.core import TrialSpec
+from server.robot.session import RobotSession
 from server.robot.sim_session import build_sim_session
-from tests.api.conftest import make_api, running_app
+from tests.helpers.api import make_api, running_app
+from tests.helpers.db import ONLY_SQLITE
 
 pytestmark = pytest.mark.slow
 
@@ -22,8 +24,7 @@ class SimulatedRobot:
 
     async def open(self, spec: dict) -> RobotSession:
         self.opened += 1
-        s = await asyncio.to_thread(build_sim_session, spec["tier"], spec["seed"])
-        return RobotSession(s.robot, s.camera, s.truth, s.cable_radius_m, s.start_state)
+        return await asyncio.to_thread(build_sim_session, TrialSpec(tier=spec["tier"], seed=spec["seed"]))
 
 
 async def _wait_all_finished(api, ids: list[int], timeout_s: float, sample) -> list[dict]:
@@ -38,9 +39,10 @@ async def _wait_all_finished(api, ids: list[int], timeout_s: float, sample) -> l
     raise AssertionError("trials did not finish")
 
 
-async def test_robot_trials_run_one_at_a_time(tmp_path, sqlite_url) -> None:
+@ONLY_SQLITE
+async def test_robot_trials_run_one_at_a_time(tmp_path, db_url) -> None:
     robot = SimulatedRobot()
-    async with running_app(tmp_path / "data", sqlite_url, backend="robot", workers=2, robot=robot,
+    async with running_app(tmp_path / "data", db_url, backend="robot", workers=2, robot=robot,
                            heartbeat_s=0.5) as (app, client):
         api = await make_api(app, client)
         op = api.auth("operator")
@@ -86,8 +88,9 @@ async def test_robot_trials_run_one_at_a_time(tmp_path, sqlite_url) -> None:
         assert frames  # recorded to disk and referenced like a simulated trial's
 
 
-async def test_robot_trial_without_a_driver_fails_with_the_reason(tmp_path, sqlite_url) -> None:
-    async with running_app(tmp_path / "data", sqlite_url, backend="robot") as (app, client):
+@ONLY_SQLITE
+async def test_robot_trial_without_a_driver_fails_with_the_reason(tmp_path, db_url) -> None:
+    async with running_app(tmp_path / "data", db_url, backend="robot") as (app, client):
         api = await make_api(app, client)
         tid = (await client.post("/api/trials", json={"tier": 0}, headers=api.auth("operator"))).json()["id"]
         rows = await _wait_all_finished(api, [tid], 30, lambda: None)

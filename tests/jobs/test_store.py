@@ -14,6 +14,7 @@ from server.db.engine import make_engine, make_sessionmaker
 from server.db.migrate import upgrade_async
 from server.db.models import Job, JobKind, JobStatus
 from server.jobs import store
+from tests.helpers.db import ONLY_SQLITE
 
 DEAD_LOCAL = f"{__import__('socket').gethostname()}:999999"  # no such pid here
 
@@ -52,9 +53,10 @@ def test_concurrent_claimers_take_each_job_exactly_once(db_url: str) -> None:
     assert claimed == [1, 2, 3, 4, 5]
 
 
-def test_claim_order_is_priority_then_age(sqlite_url: str) -> None:
+@ONLY_SQLITE
+def test_claim_order_is_priority_then_age(db_url: str) -> None:
     async def go() -> list[int]:
-        engine, sm = await _setup(sqlite_url)
+        engine, sm = await _setup(db_url)
         try:
             async with sm() as s:
                 s.add_all([Job(kind=JobKind.SIM_TRIAL, priority=10), Job(kind=JobKind.SIM_TRIAL, priority=0),

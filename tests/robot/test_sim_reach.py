@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from server.core import Arm
 from server.robot.faults import RobotFault, Unreachable
 from server.robot.sim_reach import ReachGate
-from server.sim.grippers import Arm
 from server.sim.world import World
 
 

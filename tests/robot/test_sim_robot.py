@@ -6,10 +6,10 @@ import threading
 import numpy as np
 import pytest
 
+from server.core import Arm, Grip, Pose
 from server.robot.faults import CameraFault, Unreachable
-from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruth
+from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruthSource
 from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot
-from server.robot.types import Arm, Grip, Pose
 from server.sim.world import World
 
 
@@ -26,7 +26,7 @@ def test_adapters_implement_the_protocols(robot):
     cam = SimCamera(robot)
     assert isinstance(robot, BimanualRobot)
     assert isinstance(cam, DepthCamera)
-    assert isinstance(SimGroundTruth(robot, cam), GroundTruth)
+    assert isinstance(SimGroundTruth(robot, cam), GroundTruthSource)
 
 
 def test_pose_quaternion_round_trip():

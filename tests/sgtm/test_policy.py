@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.robot.types import Arm
+from server.core import Arm
 from server.sgtm.policy import POLICIES, SGTM1, Phase, PolicyInput, closest_knot, make_policy
 from server.sgtm.primitives import Outcome, PrimitiveOutcome
 from server.vision.percept import Keypoint, KnotDetection, Percept, TraceEnd, TraceResult

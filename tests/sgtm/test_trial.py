@@ -2,8 +2,10 @@
 
 import asyncio
 
-from server.sgtm.sim_trial import run_sim_trial
-from server.sgtm.trial import TrialSpec
+import pytest
+
+from server.core import TrialSpec
+from server.jobs.composition import TrialSinks, run_sim_trial
 
 
 def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
@@ -14,7 +16,7 @@ def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
             cancel.set()
 
     async def go():
-        return await run_sim_trial(TrialSpec(tier=0, seed=2, perception="oracle"), on_event=on_event,
+        return await run_sim_trial(TrialSpec(tier=0, seed=2, perception="oracle"), TrialSinks(on_event=on_event),
                                    cancel=cancel)
 
     run = asyncio.run(go())
@@ -25,6 +27,7 @@ def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
     assert not run.result.terminated
 
 
+@pytest.mark.slow
 def test_the_time_cap_ends_a_trial_on_the_trial_clock():
     run = asyncio.run(run_sim_trial(TrialSpec(tier=1, seed=4, perception="oracle", time_cap_s=20.0)))
     assert run.result.reason == "time_cap"

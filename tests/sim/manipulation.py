@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from server.core import Arm, Grip
 from server.sim import curves
 from server.sim.cable import resample_polyline
-from server.sim.grippers import Arm, Grip
 from server.sim.world import World
 
 

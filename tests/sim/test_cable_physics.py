@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
+from server.core import Arm, Grip, Knot
 from server.sim import curves, probes, tiers, topology
-from server.sim.grippers import Arm, Grip
 from server.sim.world import World
 from tests.sim import manipulation as m
+
+pytestmark = pytest.mark.slow  # minutes of real physics: `make test` runs them, `make test-fast` does not
 
 L = 2.7
 
@@ -17,11 +19,11 @@ def test_knot_pulled_tight_by_its_ends_keeps_its_type(kind, tightness):
     state = tiers.generate(1, 0, knot=kind, tightness=tightness, position="center")
     world = state.world
     # Slowly: pulled to 2.52 m (all the slack the knot leaves) at 0.2 m/s, the dense figure-eight of seed 0 slips
-    # through itself in the last 0.3 m (a dynamic tunnelling gap recorded in the README); at 0.1 m/s it holds.
+    # through itself in the last 0.3 m (a dynamic tunnelling gap recorded in docs/benchmarks.md); at 0.1 m/s it holds.
     lengths = m.pull_ends_apart(world, separation=2.52, speed=0.1)
     p = world.cable_points()
     assert np.linalg.norm(p[0] - p[-1]) >= 2.5
-    assert topology.analyze(p).knot_type == tiers.KNOTS[kind]
+    assert topology.analyze(p).knot_type == Knot(kind).knot_type
     assert max(abs(x / L - 1) for x in lengths) < 0.01
     assert world.is_finite()
 

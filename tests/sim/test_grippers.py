@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.sim.grippers import Arm, Grip
+from server.core import Arm, Grip
 from server.sim.world import GraspError, World
 from tests.sim import manipulation as m
 
@@ -15,6 +15,7 @@ def world() -> World:
     return w
 
 
+@pytest.mark.slow
 def test_cage_slides_half_a_metre_along_a_lifted_cable_without_it_falling_out(world):
     trace = m.cage_slide(world, 0.5)
     dists = [d for d, _, _ in trace]
@@ -24,6 +25,7 @@ def test_cage_slides_half_a_metre_along_a_lifted_cable_without_it_falling_out(wo
     assert world.gripper_pose(Arm.RIGHT)[2] > 0.4
 
 
+@pytest.mark.slow
 def test_pinch_holds_the_grasp_point_under_a_pull(world):
     world.grasp(Arm.LEFT, Grip.PINCH, s=0.5)
     world.grasp(Arm.RIGHT, Grip.PINCH, s=0.62)
@@ -38,6 +40,7 @@ def test_pinch_holds_the_grasp_point_under_a_pull(world):
     assert slip < 0.003
 
 
+@pytest.mark.slow
 def test_cable_end_reaching_a_cage_is_stopped_by_its_connector(world):
     # Trace toward the USB-A end: the plug must jam in the cage instead of slipping out.
     trace = m.cage_slide(world, 0.75, pinch_vertex=world.vertex_at(0.3), cage_offset=-8)
@@ -49,6 +52,7 @@ def test_cable_end_reaching_a_cage_is_stopped_by_its_connector(world):
     assert np.linalg.norm(world.cable_points()[0] - tcp) < 0.04  # the end is carried along
 
 
+@pytest.mark.slow
 def test_gripper_load_is_the_weight_of_the_hanging_cable_not_actuator_effort(world):
     world.grasp(Arm.LEFT, Grip.PINCH, s=0.0)
     m.lift(world, 0.6)

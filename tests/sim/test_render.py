@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from server.sim.grippers import Arm
+from server.core import Arm
 from server.sim.render import PixelKind, Renderer, SensorConfig
 from server.sim.world import World
 

@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from server.core import Knot, Position, Separation, Tightness, sample_spec
 from server.sim import tiers
 from server.sim.world import WorldConfig
 
@@ -29,13 +30,14 @@ def test_tier0_is_an_unknotted_pile(seed):
     assert state.topology.untangled
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("knot", "tightness", "position", "seed"),
-    [(*v, s) for v in itertools.product(("overhand", "figure8"), tiers.TIGHTNESS, tiers.POSITIONS) for s in SEEDS],
+    [(*v, s) for v in itertools.product(Knot, Tightness, Position) for s in SEEDS],
 )
 def test_tier1_has_the_requested_knot(knot, tightness, position, seed):
     state = tiers.generate(1, seed, knot=knot, tightness=tightness, position=position)
-    check(state, [tiers.KNOTS[knot]])
+    check(state, [knot.knot_type])
     assert state.spec.position == position
     # The knot sits where the position asks, measured from the endpoint the spec names.
     a, b, _ = state.topology.intervals[0]
@@ -45,13 +47,14 @@ def test_tier1_has_the_requested_knot(knot, tightness, position, seed):
     assert lo <= from_end <= hi
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("knot", "tightness", "separation", "seed"),
-    [(*v, s) for v in itertools.product(("overhand", "figure8"), tiers.TIGHTNESS, tiers.SEPARATIONS) for s in SEEDS],
+    [(*v, s) for v in itertools.product(Knot, Tightness, Separation) for s in SEEDS],
 )
 def test_tier2_has_two_knots_at_the_requested_separation(knot, tightness, separation, seed):
     state = tiers.generate(2, seed, knot=knot, tightness=tightness, separation=separation)
-    check(state, [tiers.KNOTS[knot]] * 2)
+    check(state, [knot.knot_type] * 2)
     (a1, b1, _), (a2, b2, _) = state.topology.intervals
     centres = abs((a2 + b2) - (a1 + b1)) / 2 * 2.7
     gap = (a2 - b1) * 2.7
@@ -62,12 +65,12 @@ def test_tier2_has_two_knots_at_the_requested_separation(knot, tightness, separa
 
 
 def test_mixed_knot_types_are_sampled_in_tier2():
-    kinds = {tuple(k.kind for k in tiers.sample_spec(2, s).knots) for s in range(40)}
+    kinds = {tuple(k.kind for k in sample_spec(2, s).knots) for s in range(40)}
     assert ("overhand", "figure8") in kinds or ("figure8", "overhand") in kinds
 
 
 def test_bad_overrides_are_rejected_with_the_choices():
     with pytest.raises(ValueError, match="overhand, figure8"):
-        tiers.sample_spec(1, 0, knot="bowline")
+        sample_spec(1, 0, knot="bowline")
     with pytest.raises(ValueError, match="tier must be"):
-        tiers.sample_spec(3, 0)
+        sample_spec(3, 0)

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from server.bench.perception import to_frame
+from server.core import CameraModel
 from server.sim import tracing_views
 from server.vision.backends import make
-from server.vision.frame import CameraModel, Frame
+from server.vision.frame import Frame
 from server.vision.percept import Keypoint, StopDecision
 from server.vision.stop_condition import StopConditionConfig, crop_corners, evaluate
 
@@ -16,6 +17,7 @@ def _ends(view) -> list[Keypoint]:
     return [Keypoint((0.0, 0.0), 1.0, tuple(p[i])) for i in (0, -1)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("kind", "knot", "seed", "expected"), [
     ("knot", "figure8", 0, StopDecision.KNOT),
     ("knot", "overhand", 0, StopDecision.KNOT),

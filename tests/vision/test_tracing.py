@@ -5,7 +5,7 @@ import pytest
 
 from server.vision.percept import TraceEnd
 from server.vision.segmentation import segment
-from server.vision.tracing import TracingConfig, trace
+from server.vision.tracing import VisualTracingConfig, trace
 
 from .conftest import frame_of, lead_into_curl
 
@@ -43,4 +43,4 @@ def test_trace_of_an_uncrossed_cable_runs_to_the_other_end(renderer):
 def test_trace_from_a_pixel_off_the_cable_is_an_error(renderer):
     frame, _ = frame_of(renderer, lead_into_curl())
     with pytest.raises(ValueError, match="no cable pixel"):
-        trace(segment(frame.gray), (5.0, 5.0), TracingConfig())
+        trace(segment(frame.gray), (5.0, 5.0), VisualTracingConfig())

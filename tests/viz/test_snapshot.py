@@ -4,6 +4,7 @@ the simulator's cable."""
 import numpy as np
 import pytest
 
+from server.core import TrialSpec
 from server.robot.sim_session import build_sim_session
 from server.sgtm.context import frame_of
 from server.sgtm.events import Captured, Perceived, StopChecked
@@ -13,15 +14,17 @@ from server.viz.snapshot import FeedConfig, SceneFeed, lift
 
 @pytest.fixture(scope="module")
 def session():
-    s = build_sim_session(1, 3)
+    s = build_sim_session(TrialSpec(tier=1, seed=3))
     yield s
     s.close()
 
 
 async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
-    feed = SceneFeed(session.robot, session.truth, FeedConfig(max_cloud_points=20_000))
+    feed = SceneFeed(FeedConfig(max_cloud_points=20_000))
     obs = await session.camera.capture()
-    up = await feed.update(Captured(frame_id=obs.frame_id, purpose="perceive", t=1.5), obs)
+    state, truth = await session.robot.state(), session.truth.cable_points()
+    ev = Captured(frame_id=obs.frame_id, purpose="perceive", t=1.5).model_dump(mode="json")
+    up = await feed.update(ev, obs, state, truth)
     pts, rgb = up["cloud"]
     assert 5_000 < len(pts) <= 20_000 and pts.dtype == np.float32 and rgb.shape == (len(pts), 3)
     assert np.percentile(pts[:, 2], 50) == pytest.approx(0.0, abs=0.005)  # mostly the table
@@ -33,9 +36,8 @@ async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
     percept = make("classical").perceive(frame_of(obs, None))
     ev = Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
                    knots=[k.to_dict() for k in percept.knots], compute_s=0.1, t=1.6)
-    det = (await feed.update(ev, None))["detections"]
+    det = (await feed.update(ev.model_dump(mode="json"), None, state, truth))["detections"]
     assert len(det["endpoints"]) == len(percept.endpoints) >= 1
-    truth = session.truth.cable_points()
     ends = np.array([truth[0], truth[-1]])
     for p in det["endpoints"]:  # each lifted endpoint lies at one of the cable's true ends
         assert np.min(np.linalg.norm(ends[:, :2] - np.asarray(p)[:2], axis=1)) < 0.04
@@ -44,10 +46,11 @@ async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
 
 
 async def test_a_stop_check_carries_its_crop(session) -> None:
-    feed = SceneFeed(session.robot, None)
+    feed = SceneFeed()
     corners = [[0.1 * (i & 4), 0.1 * (i & 2), 0.1 * (i & 1)] for i in range(8)]
     up = await feed.update(StopChecked(frame_id=0, segment=1, remaining_m=1.0, result={"decision": "knot"},
-                                       compute_s=0.01, crop={"corners_m": corners, "corners_px": []}), None)
+                                       compute_s=0.01, crop={"corners_m": corners, "corners_px": []}
+                                       ).model_dump(mode="json"), None, await session.robot.state())
     assert up["crop"] == {"corners_m": corners, "decision": "knot"}
     assert "cable" not in up  # no ground truth: hardware
 

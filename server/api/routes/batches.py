@@ -9,10 +9,10 @@ from fastapi import APIRouter, HTTPException, Request
 from sqlalchemy import select
 
 from server.api.deps import Db, IdPath, Operator, Viewer, services
-from server.api.routes.metrics import table_rows
 from server.api.schemas import BatchCreate, BatchOut
-from server.api.trial_views import new_trial
 from server.db.models import Batch, Job, JobStatus, Trial
+from server.db.trial_queries import TrialFilters, scored_rows
+from server.jobs.launch import new_trial
 from server.sgtm.protocol import protocol, tables
 
 router = APIRouter(prefix="/batches", tags=["batches"])
@@ -25,7 +25,7 @@ async def _out(s, batch: Batch) -> BatchOut:
     counts = Counter(st.value for _, st in rows)
     progress = {"total": len(rows), "finished": sum(JobStatus(k).finished * v for k, v in counts.items()),
                 **{st.value: counts.get(st.value, 0) for st in JobStatus}}
-    tab = await table_rows(s, select(Trial).join(Job, Trial.job_id == Job.id).where(Trial.batch_id == batch.id))
+    tab = await scored_rows(s, TrialFilters(batch=batch.id))
     return BatchOut(id=batch.id, params=batch.params, created_at=batch.created_at, progress=progress,
                     trial_ids=[i for i, _ in rows], tables=tables(tab))
 

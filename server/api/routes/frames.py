@@ -20,9 +20,9 @@ from sqlalchemy import select
 from server.api.deps import Db, IdPath, Viewer, services
 from server.api.schemas import MAX_INT, FrameOut
 from server.api.trial_views import get_trial
-from server.db.models import Frame, TrialEvent
+from server.core import CameraModel
+from server.db.models import EventRecord, FrameRecord
 from server.vision import overlay
-from server.vision.frame import CameraModel
 
 router = APIRouter(prefix="/trials", tags=["frames"])
 
@@ -41,7 +41,7 @@ def _urls(trial_id: int, n: int) -> dict[str, str]:
 @router.get("/{trial_id}/frames", response_model=list[FrameOut])
 async def list_frames(trial_id: IdPath, p: Viewer, s: Db) -> list[FrameOut]:
     await get_trial(s, trial_id)
-    rows = (await s.scalars(select(Frame).where(Frame.trial_id == trial_id).order_by(Frame.n))).all()
+    rows = (await s.scalars(select(FrameRecord).where(FrameRecord.trial_id == trial_id).order_by(FrameRecord.n))).all()
     return [FrameOut(n=f.n, attempt=f.attempt, frame_id=f.frame_id, purpose=f.purpose, t=f.t,
                      urls=_urls(trial_id, f.n)) for f in rows]
 
@@ -51,7 +51,7 @@ async def list_frames(trial_id: IdPath, p: Viewer, s: Db) -> list[FrameOut]:
 async def frame_file(trial_id: IdPath, n: Annotated[int, PathParam(ge=0, le=MAX_INT)], kind: FrameKind,
                      request: Request, p: Viewer, s: Db) -> Response:
     await get_trial(s, trial_id)
-    f = await s.scalar(select(Frame).where(Frame.trial_id == trial_id, Frame.n == n))
+    f = await s.scalar(select(FrameRecord).where(FrameRecord.trial_id == trial_id, FrameRecord.n == n))
     if f is None:
         raise HTTPException(404, f"trial {trial_id} has no frame {n}")
     data = services(request).settings.data_dir
@@ -61,9 +61,9 @@ async def frame_file(trial_id: IdPath, n: Annotated[int, PathParam(ge=0, le=MAX_
     if kind == FrameKind.DEPTH:
         return _file(depth, "image/png")
     if kind == FrameKind.OVERLAY:
-        events = (await s.scalars(select(TrialEvent).where(
-            TrialEvent.trial_id == trial_id, TrialEvent.attempt == f.attempt,
-            TrialEvent.type.in_(("perceived", "stop_checked"))).order_by(TrialEvent.id))).all()
+        events = (await s.scalars(select(EventRecord).where(
+            EventRecord.trial_id == trial_id, EventRecord.attempt == f.attempt,
+            EventRecord.type.in_(("perceived", "stop_checked"))).order_by(EventRecord.id))).all()
         perceived = next((e.payload for e in events if e.type == "perceived"
                           and e.payload.get("frame_id") == f.frame_id), None)
         stop = next((e.payload for e in events if e.type == "stop_checked"

@@ -11,16 +11,17 @@ from typing import Annotated
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from fastapi.sse import format_sse_event
-from sqlalchemy import func, select
+from sqlalchemy import select
 
 from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
 from server.api.schemas import MAX_INT, EventOut, FailureCreate, FailureOut, TrialCreate, TrialOut, TrialPage
-from server.api.trial_views import failure_out, get_trial, modes_for, new_trial, trial_out
-from server.db.models import FailureRecord, FailureSource, Job, JobStatus, Role, Trial, TrialEvent, Verdict
+from server.api.trial_views import failure_out, get_trial, trial_out
+from server.db.models import EventRecord, FailureRecord, FailureSource, Job, Role, Trial, Verdict
+from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials
 from server.jobs import store
+from server.jobs.launch import new_trial
 
 router = APIRouter(prefix="/trials", tags=["trials"])
-STATUSES = tuple(s.value for s in JobStatus)
 SSE_KEEPALIVE_S = 15.0
 SSE_REAUTH_S = 5.0
 
@@ -44,29 +45,22 @@ async def list_trials(request: Request, p: Viewer,
                       batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,
                       limit: Annotated[int, Query(ge=1, le=500)] = 50,
                       offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0) -> Response:
-    if status is not None and status not in STATUSES:
-        raise HTTPException(422, f"status: unknown status {status!r}; choose from {', '.join(STATUSES)}")
+    try:
+        f = TrialFilters(status=status, tier=tier, batch=batch)
+    except ValueError as e:
+        raise HTTPException(422, f"status: {e}") from None
     svc = services(request)
 
     async def build() -> bytes:
         async with svc.sm() as s:
-            return await _trial_page(s, status, tier, batch, limit, offset)
+            return await _trial_page(s, f, limit, offset)
 
     body = await svc.responses.get_or_build(f"trials?{status}&{tier}&{batch}&{limit}&{offset}", build)
     return Response(body, media_type="application/json")
 
 
-async def _trial_page(s, status: str | None, tier: int | None, batch: int | None, limit: int, offset: int
-                      ) -> bytes:
-    q = select(Trial).join(Job, Trial.job_id == Job.id)
-    if status is not None:
-        q = q.where(Job.status == JobStatus(status))
-    if tier is not None:
-        q = q.where(Trial.tier == tier)
-    if batch is not None:
-        q = q.where(Trial.batch_id == batch)
-    total = await s.scalar(select(func.count()).select_from(q.order_by(None).subquery()))
-    rows = (await s.scalars(q.order_by(Trial.id.desc()).limit(limit).offset(offset))).all()
+async def _trial_page(s, f: TrialFilters, limit: int, offset: int) -> bytes:
+    rows, total = await page_of_trials(s, f, limit, offset)
     modes = await modes_for(s, [t.id for t in rows])
     return TrialPage(items=[trial_out(t, modes[t.id]) for t in rows], total=total or 0, limit=limit,
                      offset=offset).model_dump_json().encode()
@@ -95,12 +89,12 @@ async def cancel_trial(trial_id: IdPath, request: Request, p: Operator, s: Db) -
 
 
 # ---------------------------------------------------------------------- events
-def _event_out(e: TrialEvent) -> EventOut:
+def _event_out(e: EventRecord) -> EventOut:
     return EventOut(id=e.id, attempt=e.attempt, seq=e.seq, type=e.type, t=e.t, payload=e.payload,
                     created_at=e.created_at)
 
 
-def _sse(e: TrialEvent) -> bytes:
+def _sse(e: EventRecord) -> bytes:
     return format_sse_event(data_str=_event_out(e).model_dump_json(), event=e.type, id=str(e.id))
 
 
@@ -121,10 +115,10 @@ async def trial_events(trial_id: IdPath, request: Request, p: Viewer,
     async with svc.sm() as s:
         await get_trial(s, trial_id)
         if "text/event-stream" not in request.headers.get("accept", ""):
-            q = select(TrialEvent).where(TrialEvent.trial_id == trial_id, TrialEvent.id > after)
+            q = select(EventRecord).where(EventRecord.trial_id == trial_id, EventRecord.id > after)
             if type is not None:
-                q = q.where(TrialEvent.type == type)
-            rows = (await s.scalars(q.order_by(TrialEvent.id).limit(limit))).all()
+                q = q.where(EventRecord.type == type)
+            rows = (await s.scalars(q.order_by(EventRecord.id).limit(limit))).all()
             return [_event_out(e) for e in rows]
     return StreamingResponse(_stream(request, trial_id, after, type), media_type="text/event-stream",
                              headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
@@ -150,10 +144,10 @@ async def _stream(request: Request, trial_id: int, after: int, type_: str | None
         async with svc.sm() as s:
             # the status first: if it says finished, every event was committed before it
             status = await s.scalar(select(Job.status).join(Trial, Trial.job_id == Job.id).where(Trial.id == trial_id))
-            q = select(TrialEvent).where(TrialEvent.trial_id == trial_id, TrialEvent.id > after)
+            q = select(EventRecord).where(EventRecord.trial_id == trial_id, EventRecord.id > after)
             if type_ is not None:
-                q = q.where(TrialEvent.type == type_)
-            rows = (await s.scalars(q.order_by(TrialEvent.id).limit(500))).all()
+                q = q.where(EventRecord.type == type_)
+            rows = (await s.scalars(q.order_by(EventRecord.id).limit(500))).all()
         for e in rows:
             yield _sse(e)
             after = e.id

@@ -14,7 +14,7 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any
 
-from server.robot.types import Arm, Grip
+from server.core import Arm, Grip
 from server.sgtm.context import TrialContext
 from server.sgtm.grasp_planner import NoGrasp
 from server.sgtm.primitives.dual_cage import DualCageParams, execute_dual_cage, plan_dual_cage

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from server.robot.types import Arm, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.grasp_planner import Grasp, NoGrasp, grasp_candidates
 from server.sgtm.primitives.types import Scene

@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from server.robot.types import Arm, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.grasp_planner import jaw_yaw
 from server.sgtm.primitives.grasping import release_all

@@ -9,7 +9,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from server.robot.types import Arm, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.grasp_planner import Grasp, NoGrasp
 from server.sgtm.primitives.grasping import above, grasp, metres_per_px, path_ok, plan, px_along, release_all

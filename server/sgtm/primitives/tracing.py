@@ -10,7 +10,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from server.robot.types import Arm, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.events import StopChecked
 from server.sgtm.grasp_planner import Grasp, NoGrasp, grasp_candidates, jaw_yaw, plan_grasp, strand_pixels

@@ -16,7 +16,7 @@ from server.vision.knots import KnotConfig
 from server.vision.percept import Keypoint, Percept, StopResult, TraceResult
 from server.vision.segmentation import SegmentationConfig, segment
 from server.vision.stop_condition import StopConditionConfig
-from server.vision.tracing import TracingConfig
+from server.vision.tracing import VisualTracingConfig
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,7 @@ class PerceptionConfig:
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     endpoints: EndpointConfig = field(default_factory=EndpointConfig)
     knots: KnotConfig = field(default_factory=KnotConfig)
-    tracing: TracingConfig = field(default_factory=TracingConfig)
+    tracing: VisualTracingConfig = field(default_factory=VisualTracingConfig)
     stop: StopConditionConfig = field(default_factory=StopConditionConfig)
 
 

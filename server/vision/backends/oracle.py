@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from server.core import Knot
 from server.vision.backends.base import PerceptionBackend, PerceptionConfig
 from server.vision.frame import Frame
 from server.vision.percept import Keypoint, KnotDetection, Percept
@@ -83,6 +84,6 @@ class OraclePerception(PerceptionBackend):
                 c, half = np.array([us[k], vs[k]], dtype=float), o.false_box_px / 2
                 box = (max(0.0, c[0] - half), max(0.0, c[1] - half), min(w - 1.0, c[0] + half),
                        min(h - 1.0, c[1] + half))
-                cls = "overhand" if self._rng.random() < 0.5 else "figure8"
+                cls = Knot.OVERHAND if self._rng.random() < 0.5 else Knot.FIGURE8
                 knots.append(KnotDetection(box, cls, 0.5, ((c[0] - 10, c[1]), (c[0] + 10, c[1]))))
         return Percept(eps, knots, {"total": (time.perf_counter() - t0) * 1e3})

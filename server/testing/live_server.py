@@ -58,7 +58,8 @@ class LiveServer:
 
 
 def start(data_dir: Path, *, database_url: str | None = None, workers: int = 2, env: dict | None = None,
-          timeout_s: float = 90.0) -> LiveServer:
+          timeout_s: float = 90.0, cwd: Path | None = None) -> LiveServer:
+    """Start ``sgtm serve`` on a free loopback port and wait until its health check answers."""
     port = free_port()
     data_dir.mkdir(parents=True, exist_ok=True)
     log = data_dir / f"serve-{port}.log"
@@ -68,7 +69,7 @@ def start(data_dir: Path, *, database_url: str | None = None, workers: int = 2, 
         cmd += ["--database-url", database_url]
     full_env = {**os.environ, "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD, "SGTM_HEARTBEAT_S": "1", **(env or {})}
     fh = open(log, "ab")  # noqa: SIM115 - the process owns it
-    proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=full_env)
+    proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=full_env, cwd=cwd)
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

@@ -12,7 +12,7 @@ import socket
 import sys
 from pathlib import Path
 
-from server.cli_error import CliError
+from server.cli.output import CliError
 
 
 def _settings(args: argparse.Namespace):
@@ -140,7 +140,7 @@ def _db_args(p: argparse.ArgumentParser) -> None:
                                           "data directory)")
 
 
-def add_service_commands(sub, bench) -> None:
+def register(sub, bench) -> None:
     sv = sub.add_parser("serve", help="run the web service (API, job runner) under uvicorn")
     sv.add_argument("--host", help="bind address (default 127.0.0.1)")
     sv.add_argument("--port", type=int, help="default 8000")

@@ -1,0 +1,85 @@
+"""``sgtm perceive`` and ``sgtm bench perception``: perception on capture folders and its benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from server.cli.output import CliError, print_figures
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from server.vision import capture_folder
+    from server.vision.backends import make
+
+    folder = Path(args.dir)
+    try:
+        if args.labels:
+            gt, _ = capture_folder.load_labels(folder)
+            result = gt.to_dict()
+            result.pop("timing_ms", None)
+        else:
+            frame = capture_folder.load_frame(folder)
+            if args.backend == "oracle":
+                _, raw = capture_folder.load_labels(folder)
+                frame = type(frame)(frame.depth, frame.gray, frame.points, frame.camera, raw)
+            result = make(args.backend).perceive(frame).to_dict()
+    except capture_folder.CaptureFolderError as e:
+        raise CliError(str(e)) from e
+    if args.json:
+        print(json.dumps(result))
+    else:
+        eps = result["endpoints"]
+        print(f"{len(eps)} endpoint(s): " + (", ".join(f"({e['px'][0]:.0f}, {e['px'][1]:.0f}) {e['score']:.2f}"
+                                                          for e in eps) or "none"))
+        print(f"{len(result['knots'])} knot(s):")
+        for k in result["knots"]:
+            b = k["box"]
+            print(f"  {k['class']} [{b[0]:.0f}, {b[1]:.0f}, {b[2]:.0f}, {b[3]:.0f}] score {k['score']:.2f} "
+                  f"pull points {k['pull_points']}")
+        if "timing_ms" in result:
+            print("timing (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timing_ms"].items()))
+    return 0
+
+
+def _bench_perception(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from server.bench import perception
+
+    total = args.n + 4 * args.views
+    bar = None if args.json else tqdm(total=total, desc="perception bench", unit="step", file=sys.stderr)
+
+    def step(msg: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(msg)
+            bar.update(1)
+
+    try:
+        figures = perception.run(args.n, args.seed, args.backend, args.views, progress=step)
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    finally:
+        if bar is not None:
+            bar.close()
+    return print_figures(figures, perception.describe, args.json)
+
+
+def register(sub, bench) -> None:
+    """The subcommands of this domain, under ``sgtm`` (``sub``) and ``sgtm bench`` (``bench``)."""
+    bp = bench.add_parser("perception", help="detection precision/recall, stop-condition confusion, timings")
+    bp.add_argument("--n", type=int, required=True, help="number of scenes (tiers 0, 1, 2 in turn)")
+    bp.add_argument("--seed", type=int, required=True)
+    bp.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    bp.add_argument("--views", type=int, default=2, help="simulated tracing views per kind (knot, loop, ...)")
+    bp.add_argument("--json", action="store_true")
+    bp.set_defaults(func=_bench_perception)
+
+    pc = sub.add_parser("perceive", help="endpoints and knots in a capture folder")
+    pc.add_argument("dir", help="folder with depth.npy, gray.png, points.npy, camera.json (labels.json)")
+    pc.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    pc.add_argument("--labels", action="store_true", help="print the ground truth (labels.json) instead")
+    pc.add_argument("--json", action="store_true")
+    pc.set_defaults(func=_perceive)

@@ -1,0 +1,1 @@
+"""Helpers the tests share (imported as modules; conftest files hold only fixtures)."""
