@@ -48,10 +48,11 @@ bench-trials: setup
 	$(BIN)/sgtm bench trials --per-tier $${TRIALS_PER_TIER:-12} --perception oracle --workers $${WORKERS:-2} \
 		--log $${LOG_DIR:-docs/benchmarks}/protocol-oracle.jsonl --resume
 
-# Ruff, the layer contracts of docs/architecture.md (import-linter) and the type checker, all configured in
-# pyproject.toml.
+# Ruff (rules and format), the layer contracts of docs/architecture.md (import-linter) and the type checker, all
+# configured in pyproject.toml.
 lint: setup
 	$(BIN)/ruff check server tests
+	$(BIN)/ruff format --check server tests
 	$(BIN)/lint-imports
 	$(BIN)/mypy
 

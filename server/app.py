@@ -35,8 +35,10 @@ async def ensure_admin(sm, password: str | None, announce=print) -> str | None:
     """Create ``admin`` on first start. Returns the password when it was generated (printed once, never stored)."""
     async with sm() as s:
         if await s.scalar(select(func.count()).select_from(User)):
-            announce("sgtm: accounts exist; to reset the admin password: sgtm db set-password admin "
-                     "[--data-dir DIR | --database-url URL]")
+            announce(
+                "sgtm: accounts exist; to reset the admin password: sgtm db set-password admin "
+                "[--data-dir DIR | --database-url URL]"
+            )
             return None
         generated = password is None
         pw = password or random_password()
@@ -64,9 +66,18 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         bus = EventBus()
         viz = VizHub() if settings.viewer and settings.run_jobs else None
         runner = JobRunner(sm, settings, bus, robot, viz) if settings.run_jobs else None
-        app.state.services = Services(settings, engine, sm, bus, runner,
-                                      LoginThrottle(settings.login_max_failures, settings.login_window_s),
-                                      commits, ResponseCache(commits), CredentialCache(), viz)
+        app.state.services = Services(
+            settings,
+            engine,
+            sm,
+            bus,
+            runner,
+            LoginThrottle(settings.login_max_failures, settings.login_window_s),
+            commits,
+            ResponseCache(commits),
+            CredentialCache(),
+            viz,
+        )
         if runner is not None:
             await runner.start()
         gc.freeze()  # the startup objects (models, routes, schemas) never need collecting: shorter GC pauses
@@ -79,13 +90,27 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
                 await asyncio.to_thread(viz.close_all)
             await engine.dispose()
 
-    app = FastAPI(title="SGTM cable untangling", version="0.1.0", lifespan=lifespan, docs_url="/api/docs",
-                  openapi_url="/api/openapi.json", redoc_url=None,
-                  description="Runs SGTM untangling trials (Shivakumar et al., RSS 2022) as persisted jobs on the "
-                              "simulator or an attached YuMi + PhoXi.")
+    app = FastAPI(
+        title="SGTM cable untangling",
+        version="0.1.0",
+        lifespan=lifespan,
+        docs_url="/api/docs",
+        openapi_url="/api/openapi.json",
+        redoc_url=None,
+        description="Runs SGTM untangling trials (Shivakumar et al., RSS 2022) as persisted jobs on the "
+        "simulator or an attached YuMi + PhoXi.",
+    )
     errors.install(app)
-    for r in (auth.router, users.router, trials.router, frames.router, metrics.router, batches.router,
-              viewer.router, health.router):
+    for r in (
+        auth.router,
+        users.router,
+        trials.router,
+        frames.router,
+        metrics.router,
+        batches.router,
+        viewer.router,
+        health.router,
+    ):
         app.include_router(r, prefix="/api")
     app.include_router(pages.router)
     app.add_exception_handler(pages.LoginRequired, pages.login_redirect)

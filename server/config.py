@@ -41,8 +41,10 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _heartbeat_before_stale(self) -> Settings:
         if self.heartbeat_s * 2 > self.stale_after_s:
-            raise ValueError(f"heartbeat_s ({self.heartbeat_s:g}) must be at most half of stale_after_s "
-                             f"({self.stale_after_s:g}), or live jobs would be recovered as dead")
+            raise ValueError(
+                f"heartbeat_s ({self.heartbeat_s:g}) must be at most half of stale_after_s "
+                f"({self.stale_after_s:g}), or live jobs would be recovered as dead"
+            )
         return self
 
     @property

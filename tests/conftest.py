@@ -20,8 +20,9 @@ def pg_url() -> Iterator[str]:
         with scratch_database(PG_URL, "sgtm_test") as url:
             yield url
     except OSError as e:
-        pytest.fail(f"PostgreSQL at {PG_URL} is not reachable ({e}); start it (see docs/testing.md) "
-                    "or set SGTM_TEST_PG_URL")
+        pytest.fail(
+            f"PostgreSQL at {PG_URL} is not reachable ({e}); start it (see docs/testing.md) or set SGTM_TEST_PG_URL"
+        )
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

@@ -18,13 +18,20 @@ REPO = Path(__file__).resolve().parents[1]
 def test_a_wheel_install_serves_the_dashboard(tmp_path: Path) -> None:
     wheels, site = tmp_path / "wheels", tmp_path / "site"
     pip = [sys.executable, "-m", "pip", "-q", "--disable-pip-version-check"]
-    subprocess.run([*pip, "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-w", str(wheels)], check=True,
-                   cwd=tmp_path)
+    subprocess.run(
+        [*pip, "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-w", str(wheels)], check=True, cwd=tmp_path
+    )
     (wheel,) = wheels.glob("sgtm-*.whl")
     subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(wheel)], check=True)
     env = {**os.environ, "PYTHONPATH": str(site)}  # ahead of the editable checkout on the import path
-    where = subprocess.run([sys.executable, "-c", "import server; print(server.__file__)"], env=env, cwd=tmp_path,
-                           capture_output=True, text=True, check=True).stdout.strip()
+    where = subprocess.run(
+        [sys.executable, "-c", "import server; print(server.__file__)"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     assert Path(where).is_relative_to(site)
 
     server = start(tmp_path / "data", workers=1, env={**env, "SGTM_VIEWER": "false"}, cwd=tmp_path)

@@ -25,8 +25,9 @@ class ResponseCache:
     ``max_age_s`` (other processes' writes). After a commit, an entry younger than ``stale_ok_s`` is still served
     while one background task rebuilds it: under load, waiting on the rebuild would stall every client at once."""
 
-    def __init__(self, counter: CommitCounter, max_age_s: float = 1.0, stale_ok_s: float = 0.5,
-                 max_entries: int = 256) -> None:
+    def __init__(
+        self, counter: CommitCounter, max_age_s: float = 1.0, stale_ok_s: float = 0.5, max_entries: int = 256
+    ) -> None:
         self.counter, self.max_age_s, self.stale_ok_s, self.max_entries = counter, max_age_s, stale_ok_s, max_entries
         self._d: OrderedDict[str, tuple[int, float, bytes]] = OrderedDict()
         self._building: dict[str, asyncio.Future[bytes]] = {}

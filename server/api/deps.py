@@ -72,8 +72,9 @@ def _unauthorized(msg: str = "not authenticated: log in or send Authorization: B
     return HTTPException(401, msg, headers={"WWW-Authenticate": "Bearer"})
 
 
-async def principal(request: Request,
-                    cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> Principal:
+async def principal(
+    request: Request, cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]
+) -> Principal:
     """Who is asking. Resolved credentials are cached briefly, so most requests touch no database here."""
     svc = services(request)
     cache = svc.credentials
@@ -106,8 +107,9 @@ async def principal(request: Request,
     if request.scope.get("method", "GET") not in SAFE_METHODS:  # a websocket handshake is a GET
         sent = request.headers.get(CSRF_HEADER, "")
         if not sent or not hmac.compare_digest(hash_token(sent), csrf_hash):
-            raise HTTPException(403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the "
-                                     f"{CSRF_COOKIE} cookie")
+            raise HTTPException(
+                403, f"CSRF check failed: send the {CSRF_HEADER} header with the value of the {CSRF_COOKIE} cookie"
+            )
     return p
 
 

@@ -33,8 +33,10 @@ def describe(errors: list[dict]) -> str:
 def install(app: FastAPI) -> None:
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-        errs = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type", "")}
-                for e in exc.errors()]
+        errs = [
+            {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type", "")}
+            for e in exc.errors()
+        ]
         return JSONResponse({"detail": describe(exc.errors()), "errors": errs}, status_code=422)
 
     @app.exception_handler(LaunchRefused)
@@ -44,14 +46,14 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(DBAPIError)
     async def _database(request: Request, exc: DBAPIError) -> JSONResponse:
         log.exception("database error on %s %s", request.method, request.url.path)
-        return JSONResponse({"detail": "the database is unavailable or refused the request; try again"},
-                            status_code=503)
+        return JSONResponse(
+            {"detail": "the database is unavailable or refused the request; try again"}, status_code=503
+        )
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return JSONResponse({"detail": f"internal error ({type(exc).__name__}); it has been logged"},
-                            status_code=500)
+        return JSONResponse({"detail": f"internal error ({type(exc).__name__}); it has been logged"}, status_code=500)
 
 
 class BodyLimit:
@@ -100,6 +102,11 @@ class BodyLimit:
 
     async def _too_large(self, send: Send) -> None:
         body = json.dumps({"detail": f"request body too large: at most {self.limit} bytes"}).encode()
-        await send({"type": "http.response.start", "status": 413,
-                    "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())]})
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode())],
+            }
+        )
         await send({"type": "http.response.body", "body": body})

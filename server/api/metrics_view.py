@@ -34,25 +34,40 @@ def _fmt_num(v: Any) -> str:
 
 
 TABLE_ROWS: dict[int, list[tuple[str, str, str]]] = {  # tier -> (label, key, kind)
-    0: [("Trials", "trials", "n"), ("Verified termination", "verified", "rate"), ("Actions (mean)",
-        "mean_actions", "num"), ("Time to verify (s, mean)", "mean_time_to_verify_s", "num")],
-    1: [("Trials", "trials", "n"), ("Untangled", "untangled", "rate"),
-        ("Verified, of untangled", "verified_of_untangled", "rate"), ("Actions (mean)", "mean_actions", "num"),
+    0: [
+        ("Trials", "trials", "n"),
+        ("Verified termination", "verified", "rate"),
+        ("Actions (mean)", "mean_actions", "num"),
+        ("Time to verify (s, mean)", "mean_time_to_verify_s", "num"),
+    ],
+    1: [
+        ("Trials", "trials", "n"),
+        ("Untangled", "untangled", "rate"),
+        ("Verified, of untangled", "verified_of_untangled", "rate"),
+        ("Actions (mean)", "mean_actions", "num"),
         ("Time to untangle (s, mean)", "mean_time_to_untangle_s", "num"),
-        ("Time to verify (s, mean)", "mean_time_to_verify_s", "num")],
-    2: [("Trials", "trials", "n"), ("First knot untangled", "untangle_1", "rate"),
-        ("Both knots untangled", "untangle_2", "rate"), ("Verified, of untangled", "verified_of_untangled", "rate"),
-        ("Actions (mean)", "mean_actions", "num"), ("Time to first knot (s, mean)", "mean_time_to_untangle_1_s",
-                                                    "num"),
+        ("Time to verify (s, mean)", "mean_time_to_verify_s", "num"),
+    ],
+    2: [
+        ("Trials", "trials", "n"),
+        ("First knot untangled", "untangle_1", "rate"),
+        ("Both knots untangled", "untangle_2", "rate"),
+        ("Verified, of untangled", "verified_of_untangled", "rate"),
+        ("Actions (mean)", "mean_actions", "num"),
+        ("Time to first knot (s, mean)", "mean_time_to_untangle_1_s", "num"),
         ("Time to both knots (s, mean)", "mean_time_to_untangle_2_s", "num"),
-        ("Time to verify (s, mean)", "mean_time_to_verify_s", "num")],
+        ("Time to verify (s, mean)", "mean_time_to_verify_s", "num"),
+    ],
 }
 
 
 def table(tier: int, tabs: dict) -> dict:
-    cols = [("all trials", "tier0", PAPER_TABLES["tier0"])] if tier == 0 else [
-        (c, f"tier{tier}_{c}", PAPER_TABLES[f"tier{tier}"][c]) for c in Tightness] + [
-        ("all", f"tier{tier}_all", None)]
+    cols = (
+        [("all trials", "tier0", PAPER_TABLES["tier0"])]
+        if tier == 0
+        else [(c, f"tier{tier}_{c}", PAPER_TABLES[f"tier{tier}"][c]) for c in Tightness]
+        + [("all", f"tier{tier}_all", None)]
+    )
     rows = []
     for label, key, kind in TABLE_ROWS[tier]:
         cells = []
@@ -66,8 +81,12 @@ def table(tier: int, tabs: dict) -> dict:
         cells = []
         for _name, ours_key, paper in cols:
             ours = tabs.get(ours_key)
-            cells.append((_fmt_num(ours["failures"].get(m)) if ours else "–",
-                          _fmt_paper(paper.get("failures", {}).get(m)) if paper is not None else ""))
+            cells.append(
+                (
+                    _fmt_num(ours["failures"].get(m)) if ours else "–",
+                    _fmt_paper(paper.get("failures", {}).get(m)) if paper is not None else "",
+                )
+            )
         rows.append((f"Failure mode {m}", cells))
     return {"tier": tier, "columns": [(c, paper is not None) for c, _, paper in cols], "rows": rows}
 
@@ -94,17 +113,22 @@ def charts_of(tabs: dict, rows: list[dict]) -> dict:
         for name, r, paper in [*series, ("verified termination", ver, p_ver)]:
             if r is None:
                 r = {"k": 0, "n": 0, "wilson95": [0.0, 0.0]}
-            bars.append(charts.RateBar(f"Tier {tier}", name, r["k"], r["n"], r["wilson95"][0], r["wilson95"][1],
-                                       paper))
-    times = [r["result"]["time_to_untangle_s"] for r in rows
-             if r["spec"]["tier"] > 0 and r["result"].get("untangled") and r["result"].get("time_to_untangle_s")
-             is not None]
+            bars.append(charts.RateBar(f"Tier {tier}", name, r["k"], r["n"], r["wilson95"][0], r["wilson95"][1], paper))
+    times = [
+        r["result"]["time_to_untangle_s"]
+        for r in rows
+        if r["spec"]["tier"] > 0 and r["result"].get("untangled") and r["result"].get("time_to_untangle_s") is not None
+    ]
     counts = {m: sum(m in r["result"].get("failure_modes", []) for r in rows) for m in FAILURE_MODES}
-    paper_counts = {m: PAPER_TABLES["tier0"]["failures"].get(m, 0) + sum(
-        PAPER_TABLES[f"tier{t}"][c]["failures"].get(m, 0) for t in (1, 2) for c in Tightness)
-        for m in FAILURE_MODES}
-    return {"rates": charts.rate_chart(bars, SERIES_COLOURS, "Success and verified termination per tier "
-                                       "(Wilson 95% intervals; dashed: the paper)"),
-            "times": charts.histogram(times, "Distribution of time to untangle (tiers 1 and 2)"),
-            "failures": charts.count_bars(counts, paper_counts, "Failure-mode counts (dashed: the paper's 36 "
-                                          "trials)")}
+    paper_counts = {
+        m: PAPER_TABLES["tier0"]["failures"].get(m, 0)
+        + sum(PAPER_TABLES[f"tier{t}"][c]["failures"].get(m, 0) for t in (1, 2) for c in Tightness)
+        for m in FAILURE_MODES
+    }
+    return {
+        "rates": charts.rate_chart(
+            bars, SERIES_COLOURS, "Success and verified termination per tier (Wilson 95% intervals; dashed: the paper)"
+        ),
+        "times": charts.histogram(times, "Distribution of time to untangle (tiers 1 and 2)"),
+        "failures": charts.count_bars(counts, paper_counts, "Failure-mode counts (dashed: the paper's 36 trials)"),
+    }

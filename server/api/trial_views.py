@@ -11,18 +11,45 @@ from server.db.models import FailureRecord, Trial
 
 def trial_out(t: Trial, modes: list[str]) -> TrialOut:
     j = t.job
-    return TrialOut(id=t.id, status=j.status.value, tier=t.tier, knot=t.knot, tightness=t.tightness,
-                    position=t.position, separation=t.separation, seed=t.seed, policy=t.policy,
-                    perception=t.perception, backend=t.backend, time_cap_s=t.time_cap_s, batch_id=t.batch_id,
-                    created_at=t.created_at, started_at=j.started_at, finished_at=j.finished_at, attempt=j.attempt,
-                    error=j.error, cancel_requested=j.cancel_requested, actions=t.actions,
-                    current_primitive=t.current_primitive, clock_s=t.clock_s, result=t.result, failure_modes=modes)
+    return TrialOut(
+        id=t.id,
+        status=j.status.value,
+        tier=t.tier,
+        knot=t.knot,
+        tightness=t.tightness,
+        position=t.position,
+        separation=t.separation,
+        seed=t.seed,
+        policy=t.policy,
+        perception=t.perception,
+        backend=t.backend,
+        time_cap_s=t.time_cap_s,
+        batch_id=t.batch_id,
+        created_at=t.created_at,
+        started_at=j.started_at,
+        finished_at=j.finished_at,
+        attempt=j.attempt,
+        error=j.error,
+        cancel_requested=j.cancel_requested,
+        actions=t.actions,
+        current_primitive=t.current_primitive,
+        clock_s=t.clock_s,
+        result=t.result,
+        failure_modes=modes,
+    )
 
 
 def failure_out(r: FailureRecord) -> FailureOut:
-    return FailureOut(id=r.id, mode=r.mode, source=r.source.value, note=r.note,
-                      author=r.author.username if r.author else None, refers_to=r.refers_to_id,
-                      verdict=r.verdict.value if r.verdict else None, created_at=r.created_at)
+    return FailureOut(
+        id=r.id,
+        mode=r.mode,
+        source=r.source.value,
+        note=r.note,
+        author=r.author.username if r.author else None,
+        refers_to=r.refers_to_id,
+        verdict=r.verdict.value if r.verdict else None,
+        created_at=r.created_at,
+    )
 
 
 async def get_trial(s: AsyncSession, trial_id: int) -> Trial:

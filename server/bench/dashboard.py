@@ -27,10 +27,13 @@ TARGET_EVENT_MS = 1000.0
 
 def _browser(pw):
     if not Path(CHROMIUM).exists():
-        raise SystemExit(f"sgtm bench dashboard: {CHROMIUM} is missing; run scripts/ensure_chromium.sh "
-                         "(make bench does) or set SGTM_CHROMIUM")
-    return pw.chromium.launch(executable_path=CHROMIUM, headless=True,
-                              args=["--no-sandbox", "--disable-gpu", "--no-first-run"])
+        raise SystemExit(
+            f"sgtm bench dashboard: {CHROMIUM} is missing; run scripts/ensure_chromium.sh "
+            "(make bench does) or set SGTM_CHROMIUM"
+        )
+    return pw.chromium.launch(
+        executable_path=CHROMIUM, headless=True, args=["--no-sandbox", "--disable-gpu", "--no-first-run"]
+    )
 
 
 def _sign_in(page, url: str) -> None:
@@ -44,8 +47,13 @@ def _sign_in(page, url: str) -> None:
 def _stats(ms: list[float]) -> dict:
     if not ms:
         return {"n": 0}
-    return {"n": len(ms), "p50_ms": round(percentile(ms, 0.5), 1), "p95_ms": round(percentile(ms, 0.95), 1),
-            "max_ms": round(max(ms), 1), "mean_ms": round(statistics.fmean(ms), 1)}
+    return {
+        "n": len(ms),
+        "p50_ms": round(percentile(ms, 0.5), 1),
+        "p95_ms": round(percentile(ms, 0.95), 1),
+        "max_ms": round(max(ms), 1),
+        "mean_ms": round(statistics.fmean(ms), 1),
+    }
 
 
 def _watch_trial(browser, srv: LiveServer, api: httpx.Client, seed: int, cap_s: float, with_view: bool) -> dict:
@@ -54,13 +62,14 @@ def _watch_trial(browser, srv: LiveServer, api: httpx.Client, seed: int, cap_s: 
     page = ctx.new_page()
     if not with_view:
         page.route("**/viewer/**", lambda route: route.abort())
-    page.add_init_script("window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
-                         "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});")
+    page.add_init_script(
+        "window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
+        "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});"
+    )
     _sign_in(page, srv.url)
     tid = api.post("/api/trials", json={"tier": 1, "seed": seed, "time_cap_s": cap_s}).json()["id"]
     page.goto(f"{srv.url}/trials/{tid}")
-    wait_for(lambda: any(w in page.get_by_role("status").inner_text() for w in FINAL), 600,
-             f"trial {tid} to finish")
+    wait_for(lambda: any(w in page.get_by_role("status").inner_text() for w in FINAL), 600, f"trial {tid} to finish")
     page.wait_for_function("document.getElementById('stream-state').textContent === 'complete'", timeout=60_000)
     shown = page.evaluate("window.sgtmShown")
     opened = page.evaluate("window.sgtmOpenedAt") or 0
@@ -68,8 +77,13 @@ def _watch_trial(browser, srv: LiveServer, api: httpx.Client, seed: int, cap_s: 
     clients = api.get(f"/api/trials/{tid}/viewer").json()
     ctx.close()
     live = [s - st for _, st, s in shown if st >= opened]
-    return {"trial": tid, "events": len(shown), "live": live, "longtask_ms": longtasks,
-            "recording": clients["recording"] is not None}
+    return {
+        "trial": tid,
+        "events": len(shown),
+        "live": live,
+        "longtask_ms": longtasks,
+        "recording": clients["recording"] is not None,
+    }
 
 
 def _list_of_500(browser, srv: LiveServer, api: httpx.Client, n: int, progress: bool) -> dict:
@@ -80,20 +94,29 @@ def _list_of_500(browser, srv: LiveServer, api: httpx.Client, n: int, progress: 
     bar.close()
     ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
     page = ctx.new_page()
-    page.add_init_script("window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
-                         "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});")
+    page.add_init_script(
+        "window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
+        "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});"
+    )
     _sign_in(page, srv.url)
     loads = []
     for path in ("/trials", "/trials?page=10", "/trials?tier=2", "/metrics"):
         t0 = time.perf_counter()
         page.goto(srv.url + path, wait_until="load")
-        loads.append({"path": path, "load_ms": round((time.perf_counter() - t0) * 1000, 1),
-                      "bytes": len(page.content().encode())})
+        loads.append(
+            {
+                "path": path,
+                "load_ms": round((time.perf_counter() - t0) * 1000, 1),
+                "bytes": len(page.content().encode()),
+            }
+        )
     page.goto(f"{srv.url}/trials")
     total_text = page.locator("#trial-table p.muted").inner_text()
     refreshes = []
-    page.on("requestfinished", lambda r: refreshes.append(r) if "/trials" in r.url and r.resource_type in
-            ("xhr", "fetch") else None)
+    page.on(
+        "requestfinished",
+        lambda r: refreshes.append(r) if "/trials" in r.url and r.resource_type in ("xhr", "fetch") else None,
+    )
     time.sleep(10.0)  # the live refresh runs every 2 s
     longtasks = page.evaluate("window.__longTasks")
     ctx.close()
@@ -103,9 +126,15 @@ def _list_of_500(browser, srv: LiveServer, api: httpx.Client, n: int, progress: 
         r = api.get("/trials", headers={"HX-Request": "true"})
         frag.append((time.perf_counter() - t0) * 1000)
         assert r.status_code == 200
-    return {"trials": n, "listed": total_text, "page_loads": loads, "live_refreshes_in_10_s": len(refreshes),
-            "fragment": _stats(frag), "longtasks": len(longtasks), "longest_task_ms": round(max(longtasks), 1)
-            if longtasks else 0.0}
+    return {
+        "trials": n,
+        "listed": total_text,
+        "page_loads": loads,
+        "live_refreshes_in_10_s": len(refreshes),
+        "fragment": _stats(frag),
+        "longtasks": len(longtasks),
+        "longest_task_ms": round(max(longtasks), 1) if longtasks else 0.0,
+    }
 
 
 def run(trials: int = 2, cap_s: float = 20.0, list_size: int = 500, progress: bool = True) -> dict:
@@ -127,10 +156,15 @@ def run(trials: int = 2, cap_s: float = 20.0, list_size: int = 500, progress: bo
             for mode, rs in runs.items():
                 lat = [x for r in rs for x in r["live"]]
                 lt = [x for r in rs for x in r["longtask_ms"]]
-                out[mode] = {**_stats(lat), "trials": len(rs), "events": sum(r["events"] for r in rs),
-                             "over_target": sum(x > TARGET_EVENT_MS for x in lat), "longtasks": len(lt),
-                             "longest_task_ms": round(max(lt), 1) if lt else 0.0,
-                             "recordings": sum(r["recording"] for r in rs)}
+                out[mode] = {
+                    **_stats(lat),
+                    "trials": len(rs),
+                    "events": sum(r["events"] for r in rs),
+                    "over_target": sum(x > TARGET_EVENT_MS for x in lat),
+                    "longtasks": len(lt),
+                    "longest_task_ms": round(max(lt), 1) if lt else 0.0,
+                    "recordings": sum(r["recording"] for r in rs),
+                }
         finally:
             srv.stop()
         quiet = start(Path(tmp) / "list", env={"SGTM_RUN_JOBS": "false"})
@@ -148,17 +182,23 @@ def describe(r: dict) -> list[str]:
     for mode, label in (("with_view", "with the 3-D view open"), ("without_view", "without the 3-D view")):
         m = r[mode]
         ok = "met" if m.get("n") and m["max_ms"] <= r["target_event_ms"] else "MISSED"
-        lines.append(f"event stored -> shown on the trial page, {label}: {m['n']} live events over {m['trials']} "
-                     f"trials; p50 {m.get('p50_ms')} ms, p95 {m.get('p95_ms')} ms, max {m.get('max_ms')} ms; "
-                     f"{m['over_target']} over {r['target_event_ms']:g} ms (target: all within): {ok}")
-        lines.append(f"  page long tasks: {m['longtasks']} (longest {m['longest_task_ms']} ms); "
-                     f".viser recordings kept: {m['recordings']}/{m['trials']}")
+        lines.append(
+            f"event stored -> shown on the trial page, {label}: {m['n']} live events over {m['trials']} "
+            f"trials; p50 {m.get('p50_ms')} ms, p95 {m.get('p95_ms')} ms, max {m.get('max_ms')} ms; "
+            f"{m['over_target']} over {r['target_event_ms']:g} ms (target: all within): {ok}"
+        )
+        lines.append(
+            f"  page long tasks: {m['longtasks']} (longest {m['longest_task_ms']} ms); "
+            f".viser recordings kept: {m['recordings']}/{m['trials']}"
+        )
     li = r["list"]
     lines.append(f"trials list with {li['trials']} trials ({li['listed']}):")
     for p in li["page_loads"]:
         lines.append(f"  {p['path']}: loaded in {p['load_ms']} ms, {p['bytes'] / 1024:.0f} KiB of HTML")
     f = li["fragment"]
-    lines.append(f"  live refresh: {li['live_refreshes_in_10_s']} refreshes in 10 s; the table fragment takes "
-                 f"p50 {f['p50_ms']} ms, p95 {f['p95_ms']} ms; page long tasks {li['longtasks']} "
-                 f"(longest {li['longest_task_ms']} ms)")
+    lines.append(
+        f"  live refresh: {li['live_refreshes_in_10_s']} refreshes in 10 s; the table fragment takes "
+        f"p50 {f['p50_ms']} ms, p95 {f['p95_ms']} ms; page long tasks {li['longtasks']} "
+        f"(longest {li['longest_task_ms']} ms)"
+    )
     return lines

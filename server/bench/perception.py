@@ -24,8 +24,7 @@ Progress = Callable[[str], None]
 
 def to_frame(capture: Capture, truth: dict | None = None) -> Frame:
     """A simulator capture as perception's frame (ground truth attached for the oracle and for scoring)."""
-    return Frame(capture.depth, capture.gray, capture.points, CameraModel.from_dict(capture.camera.to_dict()),
-                 truth)
+    return Frame(capture.depth, capture.gray, capture.points, CameraModel.from_dict(capture.camera.to_dict()), truth)
 
 
 @dataclass
@@ -48,8 +47,9 @@ def _median(xs: list[float]) -> float | None:
     return round(float(np.median(xs)), 3) if xs else None
 
 
-def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
-        progress: Progress | None = None) -> dict:
+def run(
+    n: int, seed: int, backend: str = "classical", views_per_kind: int = 2, progress: Progress | None = None
+) -> dict:
     """Score ``backend`` on ``n`` scenes (tiers 0, 1, 2 in turn) and on tracing views; returns the figures."""
     if n < 1:
         raise ValueError("--n must be at least 1")
@@ -101,17 +101,29 @@ def run(n: int, seed: int, backend: str = "classical", views_per_kind: int = 2,
             stop_ms.append((time.perf_counter() - t0) * 1e3)
             confusion.add(kind, result.decision.value)
     return {
-        "backend": backend, "n_scenes": n, "seed": seed, "skipped_seeds": skipped,
+        "backend": backend,
+        "n_scenes": n,
+        "seed": seed,
+        "skipped_seeds": skipped,
         "endpoints": overall.endpoints.to_dict(),
         "knots": overall.knots.to_dict(),
         "knots_with_class": overall.knots_with_class.to_dict(),
-        "per_tier": {str(t): {"endpoints": sc.endpoints.to_dict(), "knots": sc.knots.to_dict(),
-                              "knots_with_class": sc.knots_with_class.to_dict()} for t, sc in per_tier.items()},
+        "per_tier": {
+            str(t): {
+                "endpoints": sc.endpoints.to_dict(),
+                "knots": sc.knots.to_dict(),
+                "knots_with_class": sc.knots_with_class.to_dict(),
+            }
+            for t, sc in per_tier.items()
+        },
         "stop_condition": {"views_per_kind": views_per_kind, "confusion": confusion.to_dict()},
-        "ms": {"render_median": _median(render_ms), "render_steady_median": _median(steady),
-               "perceive_median": _median(perceive_ms),
-               "perceive_max": round(max(perceive_ms), 3) if perceive_ms else None,
-               "stop_condition_median": _median(stop_ms)},
+        "ms": {
+            "render_median": _median(render_ms),
+            "render_steady_median": _median(steady),
+            "perceive_median": _median(perceive_ms),
+            "perceive_max": round(max(perceive_ms), 3) if perceive_ms else None,
+            "stop_condition_median": _median(stop_ms),
+        },
     }
 
 
@@ -126,18 +138,21 @@ def describe(fig: dict) -> list[str]:
         f = lambda x: "n/a" if x is None else f"{x:.3f}"  # noqa: E731
         return f"precision {f(c['precision'])}  recall {f(c['recall'])}  (tp {c['tp']}, fp {c['fp']}, fn {c['fn']})"
 
-    lines = [f"perception benchmark: backend {fig['backend']}, {fig['n_scenes']} scenes from seed {fig['seed']}",
-             f"  endpoints (10 px):            {pr(fig['endpoints'])}",
-             f"  knots (IoU >= 0.5):           {pr(fig['knots'])}",
-             f"  knots with class:             {pr(fig['knots_with_class'])}"]
+    lines = [
+        f"perception benchmark: backend {fig['backend']}, {fig['n_scenes']} scenes from seed {fig['seed']}",
+        f"  endpoints (10 px):            {pr(fig['endpoints'])}",
+        f"  knots (IoU >= 0.5):           {pr(fig['knots'])}",
+        f"  knots with class:             {pr(fig['knots_with_class'])}",
+    ]
     for t, sc in fig["per_tier"].items():
         lines.append(f"  tier {t}: endpoints recall {sc['endpoints']['recall']}, knots recall {sc['knots']['recall']}")
     lines.append(f"  stop condition ({fig['stop_condition']['views_per_kind']} views per kind), truth -> decisions:")
     for t, row in fig["stop_condition"]["confusion"].items():
         lines.append(f"    {t:9s} {row}")
     ms = fig["ms"]
-    lines.append(f"  ms: render {ms['render_median']} (median over scenes; {ms['render_steady_median']} "
-                 f"re-rendering one scene), perceive {ms['perceive_median']} (median, max "
-                 f"{ms['perceive_max']}), stop condition {ms['stop_condition_median']}")
+    lines.append(
+        f"  ms: render {ms['render_median']} (median over scenes; {ms['render_steady_median']} "
+        f"re-rendering one scene), perceive {ms['perceive_median']} (median, max "
+        f"{ms['perceive_max']}), stop condition {ms['stop_condition_median']}"
+    )
     return lines
-

@@ -15,8 +15,9 @@ from server.sgtm.paper import PAPER_TABLES
 from server.sgtm.protocol import protocol, tables
 
 
-def run(specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None,
-        log: Path | None = None) -> list[dict]:
+def run(
+    specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None, log: Path | None = None
+) -> list[dict]:
     """Run trials in worker processes; each finished trial is appended to ``log`` (JSON lines) at once."""
     rows: list[dict] = []
     if not specs:
@@ -59,16 +60,25 @@ def describe(t: dict) -> list[str]:
     p = PAPER_TABLES
     if "tier0" in t:
         a, q = t["tier0"], p["tier0"]
-        lines += ["Tier 0 (no knots)                      ours                         paper",
-                  f"  untangled detection rate             {_fmt_rate(a['verified']):28} {_fmt_paper(q['verified'])}",
-                  f"  avg #actions                         {_v(a['mean_actions']):28} {q['mean_actions']}",
-                  f"  avg detection time (s)               {_v(a['mean_time_to_verify_s']):28} "
-                  f"{q['mean_time_to_verify_s']}",
-                  f"  failures                             {_fails(a):28} {_fails_p(q)}", ""]
-    for tier, rows in ((1, (("untangling success", "untangled"), ("untangled detection (of successes)",
-                                                                   "verified_of_untangled"))),
-                       (2, (("untangle 1 knot", "untangle_1"), ("untangle both knots", "untangle_2"),
-                            ("untangled detection (of successes)", "verified_of_untangled")))):
+        lines += [
+            "Tier 0 (no knots)                      ours                         paper",
+            f"  untangled detection rate             {_fmt_rate(a['verified']):28} {_fmt_paper(q['verified'])}",
+            f"  avg #actions                         {_v(a['mean_actions']):28} {q['mean_actions']}",
+            f"  avg detection time (s)               {_v(a['mean_time_to_verify_s']):28} {q['mean_time_to_verify_s']}",
+            f"  failures                             {_fails(a):28} {_fails_p(q)}",
+            "",
+        ]
+    for tier, rows in (
+        (1, (("untangling success", "untangled"), ("untangled detection (of successes)", "verified_of_untangled"))),
+        (
+            2,
+            (
+                ("untangle 1 knot", "untangle_1"),
+                ("untangle both knots", "untangle_2"),
+                ("untangled detection (of successes)", "verified_of_untangled"),
+            ),
+        ),
+    ):
         for tight in Tightness:
             key = f"tier{tier}_{tight}"
             if key not in t:
@@ -79,24 +89,35 @@ def describe(t: dict) -> list[str]:
                 lines.append(f"  {label:36} {_fmt_rate(a[k]):28} {_fmt_paper(q.get(k))}")
             lines.append(f"  avg #actions                         {_v(a['mean_actions']):28} {q['mean_actions']}")
             if tier == 1:
-                lines.append(f"  avg time to untangle (s)             {_v(a['mean_time_to_untangle_s']):28} "
-                             f"{q['mean_time_to_untangle_s']}")
+                lines.append(
+                    f"  avg time to untangle (s)             {_v(a['mean_time_to_untangle_s']):28} "
+                    f"{q['mean_time_to_untangle_s']}"
+                )
             else:
-                lines.append(f"  avg time to untangle 1 (s)           {_v(a['mean_time_to_untangle_1_s']):28} "
-                             f"{q['mean_time_to_untangle_1_s']}")
-                lines.append(f"  avg time to untangle 2 (s)           {_v(a['mean_time_to_untangle_2_s']):28} "
-                             f"{q['mean_time_to_untangle_2_s']}")
-            lines.append(f"  avg untangled-detection time (s)     {_v(a['mean_time_to_verify_s']):28} "
-                         f"{_v(q['mean_time_to_verify_s'])}")
+                lines.append(
+                    f"  avg time to untangle 1 (s)           {_v(a['mean_time_to_untangle_1_s']):28} "
+                    f"{q['mean_time_to_untangle_1_s']}"
+                )
+                lines.append(
+                    f"  avg time to untangle 2 (s)           {_v(a['mean_time_to_untangle_2_s']):28} "
+                    f"{q['mean_time_to_untangle_2_s']}"
+                )
+            lines.append(
+                f"  avg untangled-detection time (s)     {_v(a['mean_time_to_verify_s']):28} "
+                f"{_v(q['mean_time_to_verify_s'])}"
+            )
             lines.append(f"  failures                             {_fails(a):28} {_fails_p(q)}")
             lines.append("")
     for tier in (1, 2):
         a = t.get(f"tier{tier}_all")
         if a:
-            lines.append(f"Tier {tier} all: untangled {_fmt_rate(a['untangled'])}, "
-                         f"verified {_fmt_rate(a['verified'])}, false terminations {a['false_terminations']}")
-    lines.append(f"mean wall time per simulated trial: {t['mean_wall_s_per_trial']} s "
-                 f"(sim real-time factor {t['mean_sim_rtf']})")
+            lines.append(
+                f"Tier {tier} all: untangled {_fmt_rate(a['untangled'])}, "
+                f"verified {_fmt_rate(a['verified'])}, false terminations {a['false_terminations']}"
+            )
+    lines.append(
+        f"mean wall time per simulated trial: {t['mean_wall_s_per_trial']} s (sim real-time factor {t['mean_sim_rtf']})"
+    )
     return lines
 
 

@@ -12,8 +12,9 @@ from server.cli.output import CliError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sgtm", description="SGTM cable untangling: the service, the simulator and "
-                                                         "their tools.")
+    p = argparse.ArgumentParser(
+        prog="sgtm", description="SGTM cable untangling: the service, the simulator and their tools."
+    )
     sub = p.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
     for domain in (service, sim, perception, trials):

@@ -32,13 +32,17 @@ def _perceive(args: argparse.Namespace) -> int:
         print(json.dumps(result))
     else:
         eps = result["endpoints"]
-        print(f"{len(eps)} endpoint(s): " + (", ".join(f"({e['px'][0]:.0f}, {e['px'][1]:.0f}) {e['score']:.2f}"
-                                                          for e in eps) or "none"))
+        print(
+            f"{len(eps)} endpoint(s): "
+            + (", ".join(f"({e['px'][0]:.0f}, {e['px'][1]:.0f}) {e['score']:.2f}" for e in eps) or "none")
+        )
         print(f"{len(result['knots'])} knot(s):")
         for k in result["knots"]:
             b = k["box"]
-            print(f"  {k['class']} [{b[0]:.0f}, {b[1]:.0f}, {b[2]:.0f}, {b[3]:.0f}] score {k['score']:.2f} "
-                  f"pull points {k['pull_points']}")
+            print(
+                f"  {k['class']} [{b[0]:.0f}, {b[1]:.0f}, {b[2]:.0f}, {b[3]:.0f}] score {k['score']:.2f} "
+                f"pull points {k['pull_points']}"
+            )
         if "timing_ms" in result:
             print("timing (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in result["timing_ms"].items()))
     return 0

@@ -21,15 +21,24 @@ def _settings(args: argparse.Namespace):
     from server.config import Settings
     from server.db.engine import normalise_url
 
-    over = {k: v for k, v in {"host": getattr(args, "host", None), "port": getattr(args, "port", None),
-                              "data_dir": args.data_dir, "database_url": args.database_url,
-                              "backend": getattr(args, "backend", None),
-                              "workers": getattr(args, "workers", None)}.items() if v is not None}
+    over = {
+        k: v
+        for k, v in {
+            "host": getattr(args, "host", None),
+            "port": getattr(args, "port", None),
+            "data_dir": args.data_dir,
+            "database_url": args.database_url,
+            "backend": getattr(args, "backend", None),
+            "workers": getattr(args, "workers", None),
+        }.items()
+        if v is not None
+    }
     try:
         settings = Settings(**over)
     except ValidationError as e:
-        raise CliError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}"
-                                 for err in e.errors())) from None
+        raise CliError(
+            "; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}" for err in e.errors())
+        ) from None
     try:
         normalise_url(settings.db_url)
     except Exception as e:
@@ -62,10 +71,18 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
     shown = "localhost" if settings.host in ("127.0.0.1", "::1") else settings.host
     db = "SQLite in " + str(settings.data_dir) if settings.database_url is None else "PostgreSQL"
-    print(f"sgtm: serving on http://{shown}:{settings.port}/  (API docs: http://{shown}:{settings.port}/api/docs; "
-          f"backend {settings.backend}; {settings.workers} simulation workers; {db})", flush=True)
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level,
-                timeout_graceful_shutdown=10)
+    print(
+        f"sgtm: serving on http://{shown}:{settings.port}/  (API docs: http://{shown}:{settings.port}/api/docs; "
+        f"backend {settings.backend}; {settings.workers} simulation workers; {db})",
+        flush=True,
+    )
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=args.log_level,
+        timeout_graceful_shutdown=10,
+    )
     return 0
 
 
@@ -101,8 +118,9 @@ def _set_password(args: argparse.Namespace) -> int:
         engine = make_engine(settings.db_url)
         try:
             async with make_sessionmaker(engine)() as s:
-                res = await s.execute(update(User).where(User.username == args.username)
-                                      .values(password_hash=hash_password(pw)))
+                res = await s.execute(
+                    update(User).where(User.username == args.username).values(password_hash=hash_password(pw))
+                )
                 await s.commit()
                 return res.rowcount == 1
         finally:
@@ -110,16 +128,26 @@ def _set_password(args: argparse.Namespace) -> int:
 
     if not asyncio.run(go()):
         raise CliError(f"no user {args.username!r}")
-    print(f"sgtm: new password for {args.username}: {pw}" if not args.password else
-          f"sgtm: password of {args.username} changed")
+    print(
+        f"sgtm: new password for {args.username}: {pw}"
+        if not args.password
+        else f"sgtm: password of {args.username} changed"
+    )
     return 0
 
 
 def _bench_api(args: argparse.Namespace) -> int:
     from server.bench.api import describe, run
 
-    out = run(clients=args.clients, duration_s=args.duration, sim_trials=args.sim_trials,
-              listed=args.listed, database_url=args.database_url, progress=not args.json, client=args.client)
+    out = run(
+        clients=args.clients,
+        duration_s=args.duration,
+        sim_trials=args.sim_trials,
+        listed=args.listed,
+        database_url=args.database_url,
+        progress=not args.json,
+        client=args.client,
+    )
     print(json.dumps(out) if args.json else "\n".join(describe(out)))
     return 0
 
@@ -136,8 +164,9 @@ def _bench_dashboard(args: argparse.Namespace) -> int:
 
 def _db_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
-    p.add_argument("--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the "
-                                          "data directory)")
+    p.add_argument(
+        "--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the data directory)"
+    )
 
 
 def register(sub, bench) -> None:
@@ -166,10 +195,17 @@ def register(sub, bench) -> None:
     ba.add_argument("--duration", type=float, default=20.0, help="seconds of load")
     ba.add_argument("--sim-trials", type=int, default=2, help="simulated trials running during the load")
     ba.add_argument("--listed", type=int, default=50, help="trials in the database (the page the clients read)")
-    ba.add_argument("--database-url", help="a PostgreSQL server to use instead of SQLite (the bench works in a "
-                                          "scratch database beside the one named, and drops it)")
-    ba.add_argument("--client", choices=("auto", "wrk", "httpx"), default="auto",
-                    help="load generator: wrk when installed (make bench installs it), else Python httpx")
+    ba.add_argument(
+        "--database-url",
+        help="a PostgreSQL server to use instead of SQLite (the bench works in a "
+        "scratch database beside the one named, and drops it)",
+    )
+    ba.add_argument(
+        "--client",
+        choices=("auto", "wrk", "httpx"),
+        default="auto",
+        help="load generator: wrk when installed (make bench installs it), else Python httpx",
+    )
     ba.add_argument("--json", action="store_true")
     ba.set_defaults(func=_bench_api)
 

@@ -19,8 +19,15 @@ def _scene(args: argparse.Namespace) -> int:
 
     progress = None if args.json else stderr_progress
     try:
-        state = tiers.generate(args.tier, args.seed, knot=args.knot, tightness=args.tightness,
-                               position=args.position, separation=args.separation, progress=progress)
+        state = tiers.generate(
+            args.tier,
+            args.seed,
+            knot=args.knot,
+            tightness=args.tightness,
+            position=args.position,
+            separation=args.separation,
+            progress=progress,
+        )
     except ValueError as e:
         raise CliError(str(e)) from e
     except tiers.StartStateError as e:
@@ -44,26 +51,34 @@ def _write_scene_folder(out: Path, state) -> None:
 
     scene_files.write_scene(out, state)
     capture = Renderer().render_world(state.world)
-    scene_files.write_frame(out, capture, labels.scene_labels(state.points, state.topology, capture,
-                                                              state.world.cfg.cable))
+    scene_files.write_frame(
+        out, capture, labels.scene_labels(state.points, state.topology, capture, state.world.cfg.cable)
+    )
 
 
 def _print_scene(summary: dict) -> None:
     topo = summary["topology"]
     spec = summary["spec"]
     knots = ", ".join(f"{k['tightness']} {k['kind']}" for k in spec["knots"]) or "none"
-    print(f"tier {summary['tier']}  seed {summary['seed']}  knots: {knots}"
-          + (f"  position: {spec['position']}" if spec.get("position") else "")
-          + (f"  separation: {spec['separation']}" if spec.get("separation") else ""))
-    print(f"cable: {summary['n_vertices']} vertices, {summary['length_m']:.3f} m "
-          f"(settled in {summary['sim_time_s']:.2f} s sim, {summary['attempts']} attempt(s))")
-    print(f"topology: {topo['knot_type']}  |Δ(-1)| = {topo['determinant']}  |Δ(ω)| = {topo['alexander_omega']:.3f}"
-          f"  knots: {topo['n_knots']}")
+    print(
+        f"tier {summary['tier']}  seed {summary['seed']}  knots: {knots}"
+        + (f"  position: {spec['position']}" if spec.get("position") else "")
+        + (f"  separation: {spec['separation']}" if spec.get("separation") else "")
+    )
+    print(
+        f"cable: {summary['n_vertices']} vertices, {summary['length_m']:.3f} m "
+        f"(settled in {summary['sim_time_s']:.2f} s sim, {summary['attempts']} attempt(s))"
+    )
+    print(
+        f"topology: {topo['knot_type']}  |Δ(-1)| = {topo['determinant']}  |Δ(ω)| = {topo['alexander_omega']:.3f}"
+        f"  knots: {topo['n_knots']}"
+    )
     for a, b, t in topo["intervals"]:
         print(f"  knot {t} on s ∈ [{a:.3f}, {b:.3f}]")
     if "out" in summary:
-        print(f"wrote {summary['out']}: cable.npy, scene.json, depth.npy, gray.png, points.npy, camera.json, "
-              "labels.json")
+        print(
+            f"wrote {summary['out']}: cable.npy, scene.json, depth.npy, gray.png, points.npy, camera.json, labels.json"
+        )
 
 
 def _load_curve(path: Path) -> np.ndarray:
@@ -107,12 +122,14 @@ def _probe(args: argparse.Namespace) -> int:
     else:
         for r in results:
             kept = "–" if r["twist_retained_on_table"] is None else f"{100 * r['twist_retained_on_table']:.0f} %"
-            print(f"{r['turns']:g} turns, seed {r['seed']}: peak twist {r['twist_stored_rad']:.1f} rad, "
-                  f"{r['crossings_coiled']} crossings coiled, {r['crossings_dangled']} hanging at 0.45 m "
-                  f"(loops {'persist' if r['loops_persist'] else 'fall away'}); laid on the table "
-                  f"{r['twist_laid_rad']:.1f} rad, {kept} kept after 5 s released, {r['crossings_after_table']} "
-                  f"crossings hanging when picked up again (loops "
-                  f"{'persist' if r['loops_persist_after_table'] else 'fall away'})")
+            print(
+                f"{r['turns']:g} turns, seed {r['seed']}: peak twist {r['twist_stored_rad']:.1f} rad, "
+                f"{r['crossings_coiled']} crossings coiled, {r['crossings_dangled']} hanging at 0.45 m "
+                f"(loops {'persist' if r['loops_persist'] else 'fall away'}); laid on the table "
+                f"{r['twist_laid_rad']:.1f} rad, {kept} kept after 5 s released, {r['crossings_after_table']} "
+                f"crossings hanging when picked up again (loops "
+                f"{'persist' if r['loops_persist_after_table'] else 'fall away'})"
+            )
     return 0
 
 
@@ -133,8 +150,11 @@ def _topology(args: argparse.Namespace) -> int:
             print(json.dumps(result), flush=True)
         else:
             ivs = ", ".join(f"[{a:.3f}, {b:.3f}] {t}" for a, b, t in result["intervals"]) or "none"
-            print(f"{name}: {result['knot_type']} (|Δ(-1)| = {result['determinant']}, "
-                  f"|Δ(ω)| = {result['alexander_omega']:.3f}); knots: {ivs}", flush=True)
+            print(
+                f"{name}: {result['knot_type']} (|Δ(-1)| = {result['determinant']}, "
+                f"|Δ(ω)| = {result['alexander_omega']:.3f}); knots: {ivs}",
+                flush=True,
+            )
     return 1 if failed else 0
 
 
@@ -170,8 +190,11 @@ def register(sub, bench) -> None:
     pr = sim.add_parser("probe", help="fidelity probe: twisted loops (paper failure mode C)")
     pr.add_argument("--turns", type=float, nargs="+", default=[0.0, 3.0, 6.0])
     pr.add_argument("--seeds", type=int, default=1, help="seeds 0..K-1 per turn count (where the stretch is)")
-    pr.add_argument("--without-spin-friction", action="store_true",
-                    help="switch off the contacts' resistance to the rod's spin (for comparison)")
+    pr.add_argument(
+        "--without-spin-friction",
+        action="store_true",
+        help="switch off the contacts' resistance to the rod's spin (for comparison)",
+    )
     pr.add_argument("--json", action="store_true")
     pr.set_defaults(func=_probe)
 

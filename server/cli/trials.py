@@ -23,9 +23,17 @@ def _trial_spec(args: argparse.Namespace):
         raise CliError(f"unknown perception backend {args.perception!r}; choose from {', '.join(sorted(BACKENDS))}")
     if args.time_cap is not None and args.time_cap <= 0:
         raise CliError(f"--time-cap must be positive, got {args.time_cap}")
-    return TrialSpec(tier=args.tier, seed=args.seed, knot=args.knot, tightness=args.tightness,
-                     position=args.position, separation=args.separation, policy=args.policy,
-                     perception=args.perception, time_cap_s=args.time_cap)
+    return TrialSpec(
+        tier=args.tier,
+        seed=args.seed,
+        knot=args.knot,
+        tightness=args.tightness,
+        position=args.position,
+        separation=args.separation,
+        policy=args.policy,
+        perception=args.perception,
+        time_cap_s=args.time_cap,
+    )
 
 
 def _trial(args: argparse.Namespace) -> int:
@@ -39,8 +47,14 @@ def _trial(args: argparse.Namespace) -> int:
 
     spec = _trial_spec(args)
     cap = spec.time_cap_s or SGTMConfig().caps.for_tier(spec.tier)
-    bar = tqdm(total=round(cap), unit="s", desc="trial clock", file=sys.stderr, disable=args.json,
-               bar_format="{desc} {n_fmt}/{total_fmt} s |{bar}| {postfix}")
+    bar = tqdm(
+        total=round(cap),
+        unit="s",
+        desc="trial clock",
+        file=sys.stderr,
+        disable=args.json,
+        bar_format="{desc} {n_fmt}/{total_fmt} s |{bar}| {postfix}",
+    )
 
     def on_event(ev) -> None:
         bar.n = min(round(ev.t), bar.total)
@@ -57,18 +71,42 @@ def _trial(args: argparse.Namespace) -> int:
         bar.close()
     r = run.result
     d = r.to_dict()
-    keys = ("untangled", "terminated", "termination_correct", "false_termination", "actions",
-            "time_to_untangle_s", "time_to_terminate_s", "knots_untangled", "failure_modes", "sim_rtf",
-            "action_mix", "wall_profile")
+    keys = (
+        "untangled",
+        "terminated",
+        "termination_correct",
+        "false_termination",
+        "actions",
+        "time_to_untangle_s",
+        "time_to_terminate_s",
+        "knots_untangled",
+        "failure_modes",
+        "sim_rtf",
+        "action_mix",
+        "wall_profile",
+    )
     if args.json:
-        print(json.dumps({**{k: d[k] for k in keys}, "reason": r.reason, "duration_s": d["duration_s"],
-                          "wall_s": d["wall_s"], **({"out": str(out)} if out else {})}))
+        print(
+            json.dumps(
+                {
+                    **{k: d[k] for k in keys},
+                    "reason": r.reason,
+                    "duration_s": d["duration_s"],
+                    "wall_s": d["wall_s"],
+                    **({"out": str(out)} if out else {}),
+                }
+            )
+        )
     else:
-        print(f"tier {spec.tier} seed {spec.seed}: {r.reason} after {r.duration_s:.0f} s of trial time, "
-              f"{r.actions} actions ({r.wall_s:.0f} s wall, real-time factor {r.sim_rtf:.2f})")
-        print(f"  untangled {r.untangled} (at {d['time_to_untangle_s']} s), terminated {r.terminated}, "
-              f"correct {r.termination_correct}, knots untangled {r.knots_untangled}/{r.knots_initial}, "
-              f"failure modes {' '.join(r.failure_modes) or '-'}")
+        print(
+            f"tier {spec.tier} seed {spec.seed}: {r.reason} after {r.duration_s:.0f} s of trial time, "
+            f"{r.actions} actions ({r.wall_s:.0f} s wall, real-time factor {r.sim_rtf:.2f})"
+        )
+        print(
+            f"  untangled {r.untangled} (at {d['time_to_untangle_s']} s), terminated {r.terminated}, "
+            f"correct {r.termination_correct}, knots untangled {r.knots_untangled}/{r.knots_initial}, "
+            f"failure modes {' '.join(r.failure_modes) or '-'}"
+        )
         mix = r.action_mix
         counts = ", ".join(f"{p} {v['count']}" for p, v in mix["per_primitive"].items() if v["count"])
         shakes = ", ".join(f"{c} {n}" for c, n in mix["recovery_shakes"].items() if n) or "none"
@@ -91,8 +129,17 @@ def _bench_trials(args: argparse.Namespace) -> int:
         raise CliError(f"tiers must be 0, 1 or 2, got {args.tiers}")
     if args.per_tier < 1 or args.workers < 1:
         raise CliError("--per-tier and --workers must be at least 1")
-    ns = argparse.Namespace(policy=args.policy, perception=args.perception, time_cap=args.time_cap, tier=0,
-                            seed=0, knot=None, tightness=None, position=None, separation=None)
+    ns = argparse.Namespace(
+        policy=args.policy,
+        perception=args.perception,
+        time_cap=args.time_cap,
+        tier=0,
+        seed=0,
+        knot=None,
+        tightness=None,
+        position=None,
+        separation=None,
+    )
     _trial_spec(ns)  # validates the policy and the perception backend
     specs = trials.protocol(tiers, args.per_tier, args.seed, args.policy, args.perception, args.time_cap)
     log = Path(args.log) if args.log else None
@@ -105,14 +152,15 @@ def _bench_trials(args: argparse.Namespace) -> int:
     except (trial_log.TrialLogError, OSError) as e:
         raise CliError(str(e)) from e
     if done and not args.resume:
-        raise CliError(f"{log} already holds {len(done)} trials: add --resume to run only the missing ones, or "
-                       "log to another file")
-    other = {(r["spec"].get("policy"), r["spec"].get("perception")) for r in done} - {(args.policy,
-                                                                                         args.perception)}
+        raise CliError(
+            f"{log} already holds {len(done)} trials: add --resume to run only the missing ones, or log to another file"
+        )
+    other = {(r["spec"].get("policy"), r["spec"].get("perception")) for r in done} - {(args.policy, args.perception)}
     if other:
         p, b = sorted(other, key=str)[0]
-        raise CliError(f"{log} holds trials of policy {p!r} with perception {b!r}; resume it with those, or log "
-                       "to another file")
+        raise CliError(
+            f"{log} holds trials of policy {p!r} with perception {b!r}; resume it with those, or log to another file"
+        )
     todo = trial_log.pending(specs, done)
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", desc="protocol", file=sys.stderr)
 
@@ -159,8 +207,11 @@ def register(sub, bench) -> None:
     bt.add_argument("--workers", type=int, default=2, help="worker processes")
     bt.add_argument("--time-cap", type=float, help="override the paper's per-tier caps (s of trial time)")
     bt.add_argument("--log", help="append each finished trial to this JSON-lines file")
-    bt.add_argument("--resume", action="store_true",
-                    help="run only the trials not yet in --log (same spec and seed); the tables cover the whole log")
+    bt.add_argument(
+        "--resume",
+        action="store_true",
+        help="run only the trials not yet in --log (same spec and seed); the tables cover the whole log",
+    )
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(func=_bench_trials)
 

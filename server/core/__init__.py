@@ -20,7 +20,22 @@ from server.core.scene import (
 )
 
 __all__ = [
-    "SCENE_FIELDS", "TIERS", "Arm", "CameraModel", "Grip", "Intrinsics", "Knot", "KnotSpec", "MotionResult",
-    "Observation", "Pose", "Position", "RobotState", "SceneSpec", "Separation", "Tightness", "TrialSpec",
+    "SCENE_FIELDS",
+    "TIERS",
+    "Arm",
+    "CameraModel",
+    "Grip",
+    "Intrinsics",
+    "Knot",
+    "KnotSpec",
+    "MotionResult",
+    "Observation",
+    "Pose",
+    "Position",
+    "RobotState",
+    "SceneSpec",
+    "Separation",
+    "Tightness",
+    "TrialSpec",
     "sample_spec",
 ]

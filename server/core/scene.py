@@ -89,14 +89,22 @@ class SceneSpec:
     def cells(self) -> dict[str, str | None]:
         """The scene fields a trial row shows and the tables group by (tier 2's knot kinds joined by ``+``)."""
         kinds = sorted({k.kind.value for k in self.knots})
-        return {"knot": "+".join(kinds) or None,
-                "tightness": self.knots[0].tightness.value if self.knots else None,
-                "position": self.position.value if self.tier == 1 and self.position else None,
-                "separation": self.separation.value if self.tier == 2 and self.separation else None}
+        return {
+            "knot": "+".join(kinds) or None,
+            "tightness": self.knots[0].tightness.value if self.knots else None,
+            "position": self.position.value if self.tier == 1 and self.position else None,
+            "separation": self.separation.value if self.tier == 2 and self.separation else None,
+        }
 
 
-def sample_spec(tier: int, seed: int, knot: str | None = None, tightness: str | None = None,
-                position: str | None = None, separation: str | None = None) -> SceneSpec:
+def sample_spec(
+    tier: int,
+    seed: int,
+    knot: str | None = None,
+    tightness: str | None = None,
+    position: str | None = None,
+    separation: str | None = None,
+) -> SceneSpec:
     """The scene a (tier, seed) stands for; overrides fix any choice. Pure: the same arguments, the same scene."""
     if tier not in TIERS:
         raise ValueError(f"tier must be 0, 1 or 2, got {tier}")
@@ -107,11 +115,11 @@ def sample_spec(tier: int, seed: int, knot: str | None = None, tightness: str | 
     from_end = int(rng.integers(0, 2))
     if tier == 1:
         k = _choose(Knot, knot, rng, "knot")
-        return SceneSpec(1, seed, (KnotSpec(k, tight),), position=_choose(Position, position, rng, "position"),
-                         from_end=from_end)
+        return SceneSpec(
+            1, seed, (KnotSpec(k, tight),), position=_choose(Position, position, rng, "position"), from_end=from_end
+        )
     ks = tuple(KnotSpec(_choose(Knot, knot, rng, "knot"), tight) for _ in range(2))
-    return SceneSpec(2, seed, ks, separation=_choose(Separation, separation, rng, "separation"),
-                     from_end=from_end)
+    return SceneSpec(2, seed, ks, separation=_choose(Separation, separation, rng, "separation"), from_end=from_end)
 
 
 @dataclass(frozen=True)
@@ -132,8 +140,12 @@ class TrialSpec:
     def __post_init__(self) -> None:
         if self.tier not in TIERS:
             raise ValueError(f"tier must be 0, 1 or 2, got {self.tier}")
-        for name, kind in (("knot", Knot), ("tightness", Tightness), ("position", Position),
-                           ("separation", Separation)):
+        for name, kind in (
+            ("knot", Knot),
+            ("tightness", Tightness),
+            ("position", Position),
+            ("separation", Separation),
+        ):
             object.__setattr__(self, name, parse_choice(kind, getattr(self, name), name))
 
     def scene(self) -> SceneSpec:

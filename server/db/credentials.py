@@ -33,8 +33,15 @@ def _unb64(s: str) -> bytes:
 
 def hash_password(password: str, params: ScryptParams = SCRYPT) -> str:
     salt = secrets.token_bytes(params.salt_bytes)
-    key = hashlib.scrypt(password.encode(), salt=salt, n=params.n, r=params.r, p=params.p,
-                         maxmem=256 * params.n * params.r, dklen=params.key_bytes)
+    key = hashlib.scrypt(
+        password.encode(),
+        salt=salt,
+        n=params.n,
+        r=params.r,
+        p=params.p,
+        maxmem=256 * params.n * params.r,
+        dklen=params.key_bytes,
+    )
     return f"scrypt${params.n}${params.r}${params.p}${_b64(salt)}${_b64(key)}"
 
 
@@ -44,8 +51,15 @@ def verify_password(password: str, stored: str) -> bool:
         if scheme != "scrypt":
             return False
         want = _unb64(key)
-        got = hashlib.scrypt(password.encode(), salt=_unb64(salt), n=int(n), r=int(r), p=int(p),
-                             maxmem=256 * int(n) * int(r), dklen=len(want))
+        got = hashlib.scrypt(
+            password.encode(),
+            salt=_unb64(salt),
+            n=int(n),
+            r=int(r),
+            p=int(p),
+            maxmem=256 * int(n) * int(r),
+            dklen=len(want),
+        )
     except (ValueError, TypeError):
         return False
     return hmac.compare_digest(got, want)

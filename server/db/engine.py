@@ -43,8 +43,7 @@ def make_engine(url: str, **kw) -> AsyncEngine:
     return create_async_engine(url, pool_size=10, max_overflow=20, pool_pre_ping=True, **kw)
 
 
-def make_sessionmaker(engine: AsyncEngine, on_commit: Callable[[Session], None] | None = None
-                      ) -> async_sessionmaker:
+def make_sessionmaker(engine: AsyncEngine, on_commit: Callable[[Session], None] | None = None) -> async_sessionmaker:
     """Sessions that keep loaded attributes after commit; ``on_commit`` runs after each commit of these sessions
     only (a per-factory Session subclass carries the listener)."""
     if on_commit is None:

@@ -15,8 +15,15 @@ from server.db.base import Base, UTCDateTime, utcnow
 
 def _enum(cls: type[enum.Enum], name: str) -> Enum:
     """A portable string enum: VARCHAR plus a CHECK constraint on both databases."""
-    return Enum(cls, name=name, native_enum=False, create_constraint=True, length=16,
-                values_callable=lambda e: [m.value for m in e], validate_strings=True)
+    return Enum(
+        cls,
+        name=name,
+        native_enum=False,
+        create_constraint=True,
+        length=16,
+        values_callable=lambda e: [m.value for m in e],
+        validate_strings=True,
+    )
 
 
 class Role(enum.StrEnum):

@@ -35,8 +35,13 @@ class TrialFilters:
         q = select(Trial).join(Job, Trial.job_id == Job.id)
         if self.status is not None:
             q = q.where(Job.status == JobStatus(self.status))
-        for col, v in ((Trial.tier, self.tier), (Trial.policy, self.policy), (Trial.perception, self.perception),
-                       (Trial.backend, self.backend), (Trial.batch_id, self.batch)):
+        for col, v in (
+            (Trial.tier, self.tier),
+            (Trial.policy, self.policy),
+            (Trial.perception, self.perception),
+            (Trial.backend, self.backend),
+            (Trial.batch_id, self.batch),
+        ):
             if v is not None:
                 q = q.where(col == v)
         return q
@@ -66,7 +71,7 @@ async def modes_for(s: AsyncSession, trial_ids: Sequence[int]) -> dict[int, list
     by: dict[int, list[FailureRecord]] = defaultdict(list)
     ids = list(trial_ids)
     for i in range(0, len(ids), IN_CHUNK):
-        chunk = ids[i:i + IN_CHUNK]
+        chunk = ids[i : i + IN_CHUNK]
         for r in (await s.scalars(select(FailureRecord).where(FailureRecord.trial_id.in_(chunk)))).all():
             by[r.trial_id].append(r)
     return {tid: effective_modes(by.get(tid, [])) for tid in trial_ids}
@@ -78,5 +83,7 @@ async def scored_rows(s: AsyncSession, f: TrialFilters) -> list[dict]:
     q = f.select().where(Job.status == JobStatus.SUCCEEDED, Trial.result.is_not(None))
     trials = (await s.scalars(q)).all()
     modes = await modes_for(s, [t.id for t in trials])
-    return [{"spec": {"tier": t.tier, "tightness": t.tightness},
-             "result": {**t.result, "failure_modes": modes[t.id]}} for t in trials]
+    return [
+        {"spec": {"tier": t.tier, "tightness": t.tightness}, "result": {**t.result, "failure_modes": modes[t.id]}}
+        for t in trials
+    ]

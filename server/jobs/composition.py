@@ -36,9 +36,15 @@ class TrialSinks:
         return self.record_to is None and self.on_event is None and self.on_scene is None
 
 
-async def run_on_session(spec: TrialSpec, session: RobotSession, sinks: TrialSinks = TrialSinks(), *,
-                         cfg: SGTMConfig | None = None, perception: PerceptionBackend | None = None,
-                         cancel: asyncio.Event | None = None) -> TrialRun:
+async def run_on_session(
+    spec: TrialSpec,
+    session: RobotSession,
+    sinks: TrialSinks = TrialSinks(),
+    *,
+    cfg: SGTMConfig | None = None,
+    perception: PerceptionBackend | None = None,
+    cancel: asyncio.Event | None = None,
+) -> TrialRun:
     """Run ``spec`` on an open session, fanning each event out to ``sinks``. The caller owns the session."""
     recorder = TrialRecorder(sinks.record_to) if sinks.record_to is not None else None
     feed = SceneFeed() if sinks.on_scene is not None else None
@@ -55,16 +61,27 @@ async def run_on_session(spec: TrialSpec, session: RobotSession, sinks: TrialSin
             await feed.send(ev.model_dump(mode="json"), obs, await session.robot.state(), cable, sinks.on_scene)
 
     try:
-        loop = TrialLoop(spec, session, cfg=cfg, perception=perception or make(spec.perception),
-                         sink=None if sinks.empty else sink, cancel=cancel)
+        loop = TrialLoop(
+            spec,
+            session,
+            cfg=cfg,
+            perception=perception or make(spec.perception),
+            sink=None if sinks.empty else sink,
+            cancel=cancel,
+        )
         return await loop.run()
     finally:
         if recorder is not None:
             recorder.close()
 
 
-async def run_sim_trial(spec: TrialSpec, sinks: TrialSinks = TrialSinks(), *, cfg: SGTMConfig | None = None,
-                        cancel: asyncio.Event | None = None) -> TrialRun:
+async def run_sim_trial(
+    spec: TrialSpec,
+    sinks: TrialSinks = TrialSinks(),
+    *,
+    cfg: SGTMConfig | None = None,
+    cancel: asyncio.Event | None = None,
+) -> TrialRun:
     """Generate the (tier, seed) start state, run the trial on it and close the simulation."""
     if spec.backend != "sim":
         raise ValueError(f"run_sim_trial runs on the simulator, not {spec.backend!r}")

@@ -40,8 +40,7 @@ class TrialIngest:
         t = float(payload.get("t", self._last_t))
         self._last_t = t
         async with self.sm() as s, s.begin():
-            s.add(EventRecord(trial_id=self.trial_id, attempt=self.attempt, seq=seq, type=kind, t=t,
-                             payload=payload))
+            s.add(EventRecord(trial_id=self.trial_id, attempt=self.attempt, seq=seq, type=kind, t=t, payload=payload))
             progress: dict[str, Any] = {"clock_s": t}
             if kind == "action_started":
                 progress.update(current_primitive=payload.get("primitive"), actions=int(payload["index"]) + 1)
@@ -52,26 +51,47 @@ class TrialIngest:
                 result = payload.get("result") or {}
                 progress["result"] = result
                 for mode in result.get("failure_modes", []):
-                    s.add(FailureRecord(trial_id=self.trial_id, mode=mode, source=FailureSource.AUTO,
-                                        note=f"simulator rule ({result.get('reason', '')})"))
+                    s.add(
+                        FailureRecord(
+                            trial_id=self.trial_id,
+                            mode=mode,
+                            source=FailureSource.AUTO,
+                            note=f"simulator rule ({result.get('reason', '')})",
+                        )
+                    )
             if kind == "captured":
                 if self._next_frame is None:
                     n = await s.scalar(select(func.max(FrameRecord.n)).where(FrameRecord.trial_id == self.trial_id))
                     self._next_frame = 0 if n is None else n + 1
                 stem = self.dir / "frames" / f"{int(payload['frame_id']):05d}"
-                s.add(FrameRecord(trial_id=self.trial_id, n=self._next_frame, attempt=self.attempt,
-                            frame_id=int(payload["frame_id"]), purpose=str(payload.get("purpose", "")),
-                            gray_path=self._rel(Path(f"{stem}_gray.png")),
-                            depth_path=self._rel(Path(f"{stem}_depth.png")), t=t))
+                s.add(
+                    FrameRecord(
+                        trial_id=self.trial_id,
+                        n=self._next_frame,
+                        attempt=self.attempt,
+                        frame_id=int(payload["frame_id"]),
+                        purpose=str(payload.get("purpose", "")),
+                        gray_path=self._rel(Path(f"{stem}_gray.png")),
+                        depth_path=self._rel(Path(f"{stem}_depth.png")),
+                        t=t,
+                    )
+                )
                 self._next_frame += 1
-            await s.execute(update(Trial).where(Trial.id == self.trial_id).values(**progress)
-                            .execution_options(synchronize_session=False))
+            await s.execute(
+                update(Trial)
+                .where(Trial.id == self.trial_id)
+                .values(**progress)
+                .execution_options(synchronize_session=False)
+            )
         self.bus.publish(self.trial_id)
 
     async def note(self, message: str, **extra: Any) -> None:
         """A service event (requeue, interruption, worker error) in the trial's log."""
         async with self.sm() as s:
-            top = await s.scalar(select(func.max(EventRecord.seq)).where(EventRecord.trial_id == self.trial_id,
-                                                                       EventRecord.attempt == self.attempt))
+            top = await s.scalar(
+                select(func.max(EventRecord.seq)).where(
+                    EventRecord.trial_id == self.trial_id, EventRecord.attempt == self.attempt
+                )
+            )
         self._next_seq = max(self._next_seq, (top + 1) if top is not None else 0)
         await self.event({"type": "service", "seq": self._next_seq, "t": self._last_t, "message": message, **extra})

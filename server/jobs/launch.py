@@ -15,24 +15,39 @@ class LaunchRefused(Exception):
     """The service cannot run this trial as asked (the API answers 409 with the message)."""
 
 
-def new_trial(settings: Settings, spec: dict, *, user_id: int | None, batch_id: int | None = None,
-              priority: int = 0) -> Trial:
+def new_trial(
+    settings: Settings, spec: dict, *, user_id: int | None, batch_id: int | None = None, priority: int = 0
+) -> Trial:
     """A queued trial and its job from a validated spec (``TrialCreate`` fields)."""
     backend = spec.get("backend") or settings.backend
     if backend == "robot" and settings.backend != "robot":
-        raise LaunchRefused("no robot is attached to this service: start it with --backend robot to queue robot "
-                            "trials")
+        raise LaunchRefused("no robot is attached to this service: start it with --backend robot to queue robot trials")
     seed = spec.get("seed")
     if seed is None:
         seed = secrets.randbelow(MAX_SEED)
     kind = JobKind.SIM_TRIAL if backend == "sim" else JobKind.ROBOT_TRIAL
-    run = {"tier": spec["tier"], "seed": seed, "policy": spec.get("policy", "sgtm1"),
-           "perception": spec.get("perception", "classical"), "backend": backend,
-           "time_cap_s": spec.get("time_cap_s"), **{k: spec.get(k) for k in SCENE_FIELDS}}
-    job = Job(kind=kind, priority=priority, params={"spec": run},
-              max_attempts=settings.sim_max_attempts if kind == JobKind.SIM_TRIAL else 1)
-    return Trial(job=job, batch_id=batch_id, created_by=user_id, **{k: v for k, v in run.items()
-                                                                   if k not in SCENE_FIELDS}, **resolved_scene(run))
+    run = {
+        "tier": spec["tier"],
+        "seed": seed,
+        "policy": spec.get("policy", "sgtm1"),
+        "perception": spec.get("perception", "classical"),
+        "backend": backend,
+        "time_cap_s": spec.get("time_cap_s"),
+        **{k: spec.get(k) for k in SCENE_FIELDS},
+    }
+    job = Job(
+        kind=kind,
+        priority=priority,
+        params={"spec": run},
+        max_attempts=settings.sim_max_attempts if kind == JobKind.SIM_TRIAL else 1,
+    )
+    return Trial(
+        job=job,
+        batch_id=batch_id,
+        created_by=user_id,
+        **{k: v for k, v in run.items() if k not in SCENE_FIELDS},
+        **resolved_scene(run),
+    )
 
 
 def resolved_scene(spec: dict) -> dict:

@@ -40,14 +40,29 @@ def spec_of(job: Job, trial: Trial) -> dict:
     same scene everywhere), falling back to the trial row."""
     if job.params.get("spec"):
         return dict(job.params["spec"])
-    return {"tier": trial.tier, "seed": trial.seed, "knot": trial.knot, "tightness": trial.tightness,
-            "position": trial.position, "separation": trial.separation, "policy": trial.policy,
-            "perception": trial.perception, "backend": trial.backend, "time_cap_s": trial.time_cap_s}
+    return {
+        "tier": trial.tier,
+        "seed": trial.seed,
+        "knot": trial.knot,
+        "tightness": trial.tightness,
+        "position": trial.position,
+        "separation": trial.separation,
+        "policy": trial.policy,
+        "perception": trial.perception,
+        "backend": trial.backend,
+        "time_cap_s": trial.time_cap_s,
+    }
 
 
 class JobRunner:
-    def __init__(self, sm: async_sessionmaker, settings: Settings, bus: EventBus,
-                 robot: RobotBackend | None = None, viz: VizHub | None = None) -> None:
+    def __init__(
+        self,
+        sm: async_sessionmaker,
+        settings: Settings,
+        bus: EventBus,
+        robot: RobotBackend | None = None,
+        viz: VizHub | None = None,
+    ) -> None:
         self.sm, self.settings, self.bus, self.viz = sm, settings, bus, viz
         self.robot = robot or NoRobot()
         self.worker_id = store.worker_id()
@@ -71,8 +86,10 @@ class JobRunner:
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
         await self.recover()
-        self._tasks = [asyncio.create_task(self._claim_loop(), name="jobs-claim"),
-                       asyncio.create_task(self._watch_loop(), name="jobs-watch")]
+        self._tasks = [
+            asyncio.create_task(self._claim_loop(), name="jobs-claim"),
+            asyncio.create_task(self._watch_loop(), name="jobs-watch"),
+        ]
         for t in self._tasks:
             t.add_done_callback(self._loop_ended)
         self.started = True
@@ -106,16 +123,21 @@ class JobRunner:
         self._wake.set()
 
     async def recover(self) -> list[store.Recovered]:
-        rec = await store.recover(self.sm, stale_after_s=self.settings.stale_after_s,
-                                  sim_policy=self.settings.sim_crash_policy,
-                                  sim_max_attempts=self.settings.sim_max_attempts)
+        rec = await store.recover(
+            self.sm,
+            stale_after_s=self.settings.stale_after_s,
+            sim_policy=self.settings.sim_crash_policy,
+            sim_max_attempts=self.settings.sim_max_attempts,
+        )
         for r in rec:
             trial_id = await self._trial_of(r.job_id)
             if trial_id is not None:
                 ing = TrialIngest(self.sm, self.bus, self.data_dir, trial_id, r.attempt)
-                await ing.note(f"worker {r.previous_worker} died during attempt {r.attempt}: "
-                               + ("requeued" if r.status == JobStatus.QUEUED else "interrupted"),
-                               status=r.status.value)
+                await ing.note(
+                    f"worker {r.previous_worker} died during attempt {r.attempt}: "
+                    + ("requeued" if r.status == JobStatus.QUEUED else "interrupted"),
+                    status=r.status.value,
+                )
             log.warning("job %s (%s) recovered as %s", r.job_id, r.kind.value, r.status.value)
         self.recovered += rec
         if rec:
@@ -146,8 +168,9 @@ class JobRunner:
                         log.exception("could not start job %s", job_id)
                         self.running.pop(job_id, None)
                         with contextlib.suppress(Exception):
-                            await store.finish(self.sm, job_id, JobStatus.FAILED, f"could not start: {e}",
-                                               wid=self.worker_id)
+                            await store.finish(
+                                self.sm, job_id, JobStatus.FAILED, f"could not start: {e}", wid=self.worker_id
+                            )
             if not claimed:
                 self._wake.clear()
                 with contextlib.suppress(TimeoutError):
@@ -196,8 +219,7 @@ class JobRunner:
         r = _Running(job_id, trial.id, kind)
         self.running[job_id] = r
         runner = self._run_sim if kind == JobKind.SIM_TRIAL else self._run_robot
-        r.task = asyncio.create_task(self._guard(r, runner(r, spec_of(job, trial), job.attempt)),
-                                     name=f"job-{job_id}")
+        r.task = asyncio.create_task(self._guard(r, runner(r, spec_of(job, trial), job.attempt)), name=f"job-{job_id}")
 
     async def _guard(self, r: _Running, coro) -> None:
         try:
@@ -279,8 +301,9 @@ class JobRunner:
                     await proc.join()
         return self._final(ingest, r, error, code)
 
-    def _final(self, ingest: TrialIngest, r: _Running, error: str | None, code: int | None
-               ) -> tuple[JobStatus, str | None]:
+    def _final(
+        self, ingest: TrialIngest, r: _Running, error: str | None, code: int | None
+    ) -> tuple[JobStatus, str | None]:
         fin = ingest.finished
         r.finished = fin is not None
         if fin is not None and fin.get("reason") == "cancelled":
@@ -299,14 +322,18 @@ class JobRunner:
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
         session = await self.robot.open(spec)
         viz = self.viz if await self._open_view(r) else None
-        sinks = TrialSinks(record_to=ingest.dir, on_event=lambda ev: ingest.event(ev.model_dump(mode="json")),
-                           on_scene=(lambda up: viz.push(r.trial_id, up)) if viz is not None else None)
+        sinks = TrialSinks(
+            record_to=ingest.dir,
+            on_event=lambda ev: ingest.event(ev.model_dump(mode="json")),
+            on_scene=(lambda up: viz.push(r.trial_id, up)) if viz is not None else None,
+        )
         try:
             await run_on_session(TrialSpec(**spec), session, sinks, cancel=r.cancel)
         except asyncio.CancelledError:
             await asyncio.shield(session.robot.stop())
-            await store.finish(self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial",
-                               wid=self.worker_id)
+            await store.finish(
+                self.sm, r.job_id, JobStatus.INTERRUPTED, "service stopped during a robot trial", wid=self.worker_id
+            )
             raise
         finally:
             await asyncio.to_thread(session.close)

@@ -40,16 +40,22 @@ async def claim(sm: async_sessionmaker, kind: JobKind, wid: str) -> int | None:
     """Take the next queued job of ``kind``: one UPDATE ... WHERE status='queued' RETURNING, so two claimers never
     get the same job (on PostgreSQL the candidate row is also locked with SKIP LOCKED)."""
     async with sm() as s, s.begin():
-        pick = (select(Job.id).where(Job.status == JobStatus.QUEUED, Job.kind == kind)
-                .order_by(Job.priority, Job.id).limit(1))
+        pick = (
+            select(Job.id)
+            .where(Job.status == JobStatus.QUEUED, Job.kind == kind)
+            .order_by(Job.priority, Job.id)
+            .limit(1)
+        )
         if s.bind.dialect.name == "postgresql":
             pick = pick.with_for_update(skip_locked=True)
         now = utcnow()
-        stmt = (update(Job).where(Job.id == pick.scalar_subquery(), Job.status == JobStatus.QUEUED)
-                .values(status=JobStatus.RUNNING, worker_id=wid, started_at=now, heartbeat_at=now,
-                        attempt=Job.attempt + 1)
-                .returning(Job.id)
-                .execution_options(synchronize_session=False))
+        stmt = (
+            update(Job)
+            .where(Job.id == pick.scalar_subquery(), Job.status == JobStatus.QUEUED)
+            .values(status=JobStatus.RUNNING, worker_id=wid, started_at=now, heartbeat_at=now, attempt=Job.attempt + 1)
+            .returning(Job.id)
+            .execution_options(synchronize_session=False)
+        )
         return (await s.execute(stmt)).scalar_one_or_none()
 
 
@@ -59,23 +65,30 @@ async def heartbeat(sm: async_sessionmaker, ids: list[int], wid: str) -> set[int
     if not ids:
         return set()
     async with sm() as s, s.begin():
-        res = await s.execute(update(Job).where(Job.id.in_(ids), Job.worker_id == wid,
-                                                Job.status == JobStatus.RUNNING)
-                              .values(heartbeat_at=utcnow()).returning(Job.id)
-                              .execution_options(synchronize_session=False))
+        res = await s.execute(
+            update(Job)
+            .where(Job.id.in_(ids), Job.worker_id == wid, Job.status == JobStatus.RUNNING)
+            .values(heartbeat_at=utcnow())
+            .returning(Job.id)
+            .execution_options(synchronize_session=False)
+        )
         return {r[0] for r in res}
 
 
-async def finish(sm: async_sessionmaker, job_id: int, status: JobStatus, error: str | None = None, *,
-                 wid: str | None = None) -> bool:
+async def finish(
+    sm: async_sessionmaker, job_id: int, status: JobStatus, error: str | None = None, *, wid: str | None = None
+) -> bool:
     """End a running job. With ``wid``, only while that worker still owns it (a job recovered and reclaimed
     elsewhere keeps its new owner's status). Returns whether the row changed."""
     async with sm() as s, s.begin():
         q = update(Job).where(Job.id == job_id, Job.status == JobStatus.RUNNING)
         if wid is not None:
             q = q.where(Job.worker_id == wid)
-        res = await s.execute(q.values(status=status, error=error, finished_at=utcnow(), cancel_requested=False)
-                              .execution_options(synchronize_session=False))
+        res = await s.execute(
+            q.values(status=status, error=error, finished_at=utcnow(), cancel_requested=False).execution_options(
+                synchronize_session=False
+            )
+        )
         return res.rowcount == 1
 
 
@@ -90,15 +103,22 @@ async def cancel_requested(sm: async_sessionmaker, ids: list[int]) -> set[int]:
 async def request_cancel(s: AsyncSession, job: Job) -> JobStatus:
     """Cancel a queued job at once; flag a running one (its runner stops it at the next safe point)."""
     if job.status == JobStatus.QUEUED:
-        res = await s.execute(update(Job).where(Job.id == job.id, Job.status == JobStatus.QUEUED)
-                              .values(status=JobStatus.CANCELLED, finished_at=utcnow())
-                              .execution_options(synchronize_session=False))
+        res = await s.execute(
+            update(Job)
+            .where(Job.id == job.id, Job.status == JobStatus.QUEUED)
+            .values(status=JobStatus.CANCELLED, finished_at=utcnow())
+            .execution_options(synchronize_session=False)
+        )
         if res.rowcount == 1:
             return JobStatus.CANCELLED
         await s.refresh(job)
     if job.status == JobStatus.RUNNING:
-        await s.execute(update(Job).where(Job.id == job.id).values(cancel_requested=True)
-                        .execution_options(synchronize_session=False))
+        await s.execute(
+            update(Job)
+            .where(Job.id == job.id)
+            .values(cancel_requested=True)
+            .execution_options(synchronize_session=False)
+        )
     return job.status
 
 
@@ -111,8 +131,9 @@ class Recovered:
     attempt: int
 
 
-async def recover(sm: async_sessionmaker, *, stale_after_s: float, sim_policy: str, sim_max_attempts: int
-                  ) -> list[Recovered]:
+async def recover(
+    sm: async_sessionmaker, *, stale_after_s: float, sim_policy: str, sim_max_attempts: int
+) -> list[Recovered]:
     """Jobs a dead worker left ``running``: robot trials become ``interrupted`` (the cable and robot are in an
     unknown state, an operator must reset them); simulated trials are requeued while attempts remain, by policy."""
     cutoff = utcnow() - timedelta(seconds=stale_after_s)
@@ -123,28 +144,40 @@ async def recover(sm: async_sessionmaker, *, stale_after_s: float, sim_policy: s
             stale = job.heartbeat_at is None or job.heartbeat_at < cutoff
             if not (stale or _local_worker_dead(job.worker_id)):
                 continue
-            requeue = (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue" and not job.cancel_requested
-                       and job.attempt < min(job.max_attempts, sim_max_attempts))
+            requeue = (
+                job.kind == JobKind.SIM_TRIAL
+                and sim_policy == "requeue"
+                and not job.cancel_requested
+                and job.attempt < min(job.max_attempts, sim_max_attempts)
+            )
             new = JobStatus.QUEUED if requeue else JobStatus.INTERRUPTED
             values: dict = {"status": new, "cancel_requested": False}
             if requeue:
                 values.update(worker_id=None, heartbeat_at=None)
             elif job.cancel_requested:  # the operator's cancel stands: it was never to run again
                 new = JobStatus.CANCELLED
-                values.update(status=new, finished_at=utcnow(),
-                              error=f"cancelled; worker {job.worker_id} stopped before reaching a safe point")
+                values.update(
+                    status=new,
+                    finished_at=utcnow(),
+                    error=f"cancelled; worker {job.worker_id} stopped before reaching a safe point",
+                )
             else:
-                values.update(finished_at=utcnow(),
-                              error=f"interrupted: worker {job.worker_id} stopped while the job ran"
-                                    + ("; reset the cable and the robot, then relaunch"
-                                       if job.kind == JobKind.ROBOT_TRIAL else ""))
+                values.update(
+                    finished_at=utcnow(),
+                    error=f"interrupted: worker {job.worker_id} stopped while the job ran"
+                    + ("; reset the cable and the robot, then relaunch" if job.kind == JobKind.ROBOT_TRIAL else ""),
+                )
             # only if nothing changed since the read: a heartbeat in between means the worker is alive
-            same = [Job.id == job.id, Job.status == JobStatus.RUNNING, Job.attempt == job.attempt,
-                    Job.worker_id == job.worker_id if job.worker_id is not None else Job.worker_id.is_(None),
-                    Job.heartbeat_at == job.heartbeat_at if job.heartbeat_at is not None
-                    else Job.heartbeat_at.is_(None)]
-            res = await s.execute(update(Job).where(*same)
-                                  .values(**values).execution_options(synchronize_session=False))
+            same = [
+                Job.id == job.id,
+                Job.status == JobStatus.RUNNING,
+                Job.attempt == job.attempt,
+                Job.worker_id == job.worker_id if job.worker_id is not None else Job.worker_id.is_(None),
+                Job.heartbeat_at == job.heartbeat_at if job.heartbeat_at is not None else Job.heartbeat_at.is_(None),
+            ]
+            res = await s.execute(
+                update(Job).where(*same).values(**values).execution_options(synchronize_session=False)
+            )
             if res.rowcount == 1:
                 out.append(Recovered(job.id, job.kind, new, job.worker_id, job.attempt))
     return out

@@ -41,9 +41,11 @@ def _child(spec: dict, out_dir: str, conn: Connection, cancel, nice: int, scene:
             loop.call_soon_threadsafe(stop.set)
 
         threading.Thread(target=watch, daemon=True, name="cancel-watch").start()
-        sinks = TrialSinks(record_to=Path(out_dir),
-                           on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
-                           on_scene=(lambda up: conn.send(("scene", up))) if scene else None)
+        sinks = TrialSinks(
+            record_to=Path(out_dir),
+            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
+            on_scene=(lambda up: conn.send(("scene", up))) if scene else None,
+        )
         await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop)
 
     try:
@@ -64,8 +66,12 @@ class TrialProcess:
         ctx = mp.get_context("spawn")  # never fork a process that runs an event loop and threads
         self._conn, child_conn = ctx.Pipe(duplex=False)
         self._cancel = ctx.Event()
-        self.process = ctx.Process(target=_child, args=(spec, str(out_dir), child_conn, self._cancel, nice, scene),
-                                   name="sgtm-sim-trial", daemon=True)
+        self.process = ctx.Process(
+            target=_child,
+            args=(spec, str(out_dir), child_conn, self._cancel, nice, scene),
+            name="sgtm-sim-trial",
+            daemon=True,
+        )
         self.process.start()
         child_conn.close()
 

@@ -18,16 +18,18 @@ class BimanualRobot(Protocol):
 
     async def home(self) -> MotionResult: ...
 
-    async def move(self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None,
-                   force_limit: float | None = None) -> MotionResult:
+    async def move(
+        self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
+    ) -> MotionResult:
         """Synchronised Cartesian motion of the given arms through their waypoints. With ``force_limit`` (N) the
         motion ends early, holding, once the load on a gripper exceeds it (``stopped_by_force``)."""
         ...
 
     async def set_grip(self, arm: Arm, grip: Grip) -> None: ...
 
-    async def rotate_wrist(self, arm: Arm, amplitude_rad: float, cycles: int, frequency_hz: float,
-                           radius_m: float = 0.0) -> MotionResult:
+    async def rotate_wrist(
+        self, arm: Arm, amplitude_rad: float, cycles: int, frequency_hz: float, radius_m: float = 0.0
+    ) -> MotionResult:
         """Oscillate the wrist ±amplitude for ``cycles`` periods; the TCP swings on ``radius_m`` about the wrist
         axis. The frequency is lowered where the wrist's velocity limit requires (``detail['frequency_hz']``)."""
         ...

@@ -80,8 +80,9 @@ class ReachGate:
                 err = e
         raise err
 
-    def _step(self, arm: Arm, kin, a: np.ndarray | None, b: np.ndarray, q: np.ndarray | None, on_path: bool,
-              depth: int) -> np.ndarray:
+    def _step(
+        self, arm: Arm, kin, a: np.ndarray | None, b: np.ndarray, q: np.ndarray | None, on_path: bool, depth: int
+    ) -> np.ndarray:
         """Solve waypoint ``b`` from joint state ``q`` at ``a``; a joint jump is retried on a finer subdivision
         (the IK may have switched branches between coarse waypoints) before it is refused."""
         q_next = self._solve(kin, b, q)
@@ -116,8 +117,9 @@ class ReachGate:
                     q[j] = alt
         return q
 
-    def move(self, world: World, targets: dict[Arm, np.ndarray], speed_mps: float = 0.3,
-             force_limit_n: float | None = None) -> MotionResult:
+    def move(
+        self, world: World, targets: dict[Arm, np.ndarray], speed_mps: float = 0.3, force_limit_n: float | None = None
+    ) -> MotionResult:
         """Check every arm's target and path first; only if all pass does the simulated motion run."""
         for arm, target in targets.items():
             t = np.asarray(target, dtype=float)

@@ -109,8 +109,11 @@ class SimRobot:
 
     def _quiescent(self) -> bool:
         w = self.world
-        return (self.cfg.skip_quiescent and all(g is Grip.OPEN for g in w.grips.values())
-                and w.cable_at_rest(self.cfg.quiescent_speed_mps, self.cfg.quiescent_accel_mps2))
+        return (
+            self.cfg.skip_quiescent
+            and all(g is Grip.OPEN for g in w.grips.values())
+            and w.cable_at_rest(self.cfg.quiescent_speed_mps, self.cfg.quiescent_accel_mps2)
+        )
 
     def _pose(self, arm: Arm) -> Pose:
         return Pose.from_xyzyaw(self.world.gripper_pose(arm))
@@ -129,12 +132,19 @@ class SimRobot:
 
     def _stationary(self) -> bool:
         w = self.world
-        return all(float(np.abs(w.data.qvel[h.dof_adr[:3]]).max()) < self.cfg.stationary_speed_mps
-                   for h in w.grippers.values())
+        return all(
+            float(np.abs(w.data.qvel[h.dof_adr[:3]]).max()) < self.cfg.stationary_speed_mps for h in w.grippers.values()
+        )
 
     # ------------------------------------------------------------------ motion
-    def _execute(self, paths: dict[Arm, np.ndarray], force_limit: float | None, limits: MotionLimits,
-                 detail: dict | None = None, joint_space: bool = False) -> MotionResult:
+    def _execute(
+        self,
+        paths: dict[Arm, np.ndarray],
+        force_limit: float | None,
+        limits: MotionLimits,
+        detail: dict | None = None,
+        joint_space: bool = False,
+    ) -> MotionResult:
         """Gate every waypoint of every arm, then run the motion (or skip it while nothing touches the cable).
 
         ``joint_space`` moves (home, recovery) check only their targets: the controller interpolates joints.
@@ -151,16 +161,25 @@ class SimRobot:
         if self._quiescent():
             self.world.place_grippers({a: w[-1] for a, w in paths.items()})
             self._skip(duration + self.cfg.settle_s)
-            return MotionResult(True, False, duration + self.cfg.settle_s, self._poses(), {a: 0.0 for a in Arm},
-                                detail or {})
+            return MotionResult(
+                True, False, duration + self.cfg.settle_s, self._poses(), {a: 0.0 for a in Arm}, detail or {}
+            )
         with self.wall.timed("physics_s"):
-            rep = self.world.track(setpoints, self.cfg.sample_dt_s, force_limit_n=force_limit,
-                                   settle_s=self.cfg.settle_s)
+            rep = self.world.track(
+                setpoints, self.cfg.sample_dt_s, force_limit_n=force_limit, settle_s=self.cfg.settle_s
+            )
         d = dict(detail or {})
         if rep.stopped_arm is not None:
             d["stopped_arm"] = rep.stopped_arm.value
-        return MotionResult(rep.completed, rep.stopped_by_force, rep.duration_s, self._poses(),
-                            dict(rep.peak_force_n), d, stopped_arm=rep.stopped_arm)
+        return MotionResult(
+            rep.completed,
+            rep.stopped_by_force,
+            rep.duration_s,
+            self._poses(),
+            dict(rep.peak_force_n),
+            d,
+            stopped_arm=rep.stopped_arm,
+        )
 
     def _paths(self, targets: dict[Arm, Pose | Sequence[Pose]]) -> dict[Arm, np.ndarray]:
         paths = {}
@@ -176,8 +195,9 @@ class SimRobot:
             paths[arm] = np.array(ways)
         return paths
 
-    async def move(self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None,
-                   force_limit: float | None = None) -> MotionResult:
+    async def move(
+        self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
+    ) -> MotionResult:
         lim = self.cfg.limits
         if speed is not None:
             if speed <= 0:
@@ -202,8 +222,9 @@ class SimRobot:
         t = np.arange(0.0, duration + 1e-9, self.cfg.sample_dt_s)
         theta = amplitude * np.sin(2 * math.pi * f * t)
         ang = yaw0 + theta
-        sp = np.column_stack([pivot[0] + radius * np.cos(ang), pivot[1] + radius * np.sin(ang),
-                              np.full_like(t, start[2]), ang])
+        sp = np.column_stack(
+            [pivot[0] + radius * np.cos(ang), pivot[1] + radius * np.sin(ang), np.full_like(t, start[2]), ang]
+        )
         extremes = [sp[int(np.argmax(theta))], sp[int(np.argmin(theta))]]
         for p in extremes:
             self.gate.check(arm, p)
@@ -214,11 +235,18 @@ class SimRobot:
                 paths[other] = np.repeat(self.world.gripper_pose(other)[None, :], len(t), axis=0)
         with self.wall.timed("physics_s"):
             rep = self.world.track(paths, self.cfg.sample_dt_s, settle_s=self.cfg.settle_s)
-        return MotionResult(rep.completed, rep.stopped_by_force, rep.duration_s, self._poses(),
-                            dict(rep.peak_force_n), {"frequency_hz": round(f, 4), "clamped": f < frequency})
+        return MotionResult(
+            rep.completed,
+            rep.stopped_by_force,
+            rep.duration_s,
+            self._poses(),
+            dict(rep.peak_force_n),
+            {"frequency_hz": round(f, 4), "clamped": f < frequency},
+        )
 
-    async def rotate_wrist(self, arm: Arm, amplitude_rad: float, cycles: int, frequency_hz: float,
-                           radius_m: float = 0.0) -> MotionResult:
+    async def rotate_wrist(
+        self, arm: Arm, amplitude_rad: float, cycles: int, frequency_hz: float, radius_m: float = 0.0
+    ) -> MotionResult:
         if amplitude_rad <= 0 or cycles <= 0 or frequency_hz <= 0:
             raise ValueError("amplitude, cycles and frequency must be positive")
         return await self.run(lambda: self._rotate(arm, amplitude_rad, cycles, frequency_hz, radius_m))
@@ -267,8 +295,9 @@ class SimRobot:
             if path_from is None:
                 self.gate.kinematics[arm.value].check_target(np.asarray(pose.position), yaw=pose.yaw)
             else:
-                probe = ReachGate(self.gate.kinematics, self.gate.path_waypoints,
-                                  strict_paths=self.gate.strict_paths)  # plan as the motion will be checked
+                probe = ReachGate(
+                    self.gate.kinematics, self.gate.path_waypoints, strict_paths=self.gate.strict_paths
+                )  # plan as the motion will be checked
                 probe.check(arm, path_from.as_xyzyaw())
                 probe.check(arm, pose.as_xyzyaw(), start=path_from.as_xyzyaw())
             ok = True
@@ -278,8 +307,9 @@ class SimRobot:
         return ok
 
     def _state(self) -> RobotState:
-        return RobotState(self._poses(), dict(self._commanded), {a: self._holding(a) for a in Arm}, self.time_s,
-                          self._stationary())
+        return RobotState(
+            self._poses(), dict(self._commanded), {a: self._holding(a) for a in Arm}, self.time_s, self._stationary()
+        )
 
     async def state(self) -> RobotState:
         return await self.run(self._state)
@@ -292,6 +322,7 @@ class SimRobot:
             self.world.hold()
             for arm in Arm:
                 self._set_grip(arm, Grip.OPEN)
+
         await self.run(_reset)
         await self.home()
 
@@ -324,8 +355,9 @@ class SimCamera:
         self.captures[fid] = (cap, self.robot.world.cable_points().copy())
         for old in [k for k in self.captures if k < fid - 3]:
             del self.captures[old]
-        return Observation(cap.depth, cap.gray, cap.points, cap.camera.intrinsics, cap.camera.T_base_camera,
-                           self.robot.time_s, fid)
+        return Observation(
+            cap.depth, cap.gray, cap.points, cap.camera.intrinsics, cap.camera.T_base_camera, self.robot.time_s, fid
+        )
 
     async def capture(self) -> Observation:
         return await self.robot.run(self._capture)
@@ -346,18 +378,26 @@ class SimGroundTruth:
         p = w.cable_points()
         topo = topology.analyze(p)
         t = w.cfg.table
-        inside = ((p[:, 0] >= t.workspace_x_m[0]) & (p[:, 0] <= t.workspace_x_m[1])
-                  & (p[:, 1] >= t.workspace_y_m[0]) & (p[:, 1] <= t.workspace_y_m[1]) & (p[:, 2] > -0.05))
+        inside = (
+            (p[:, 0] >= t.workspace_x_m[0])
+            & (p[:, 0] <= t.workspace_x_m[1])
+            & (p[:, 1] >= t.workspace_y_m[0])
+            & (p[:, 1] <= t.workspace_y_m[1])
+            & (p[:, 2] > -0.05)
+        )
         cam = self.camera.renderer.camera
         boxes = []
         n = len(p)
         for a, b, _ in topo.intervals:
-            seg = p[round(a * (n - 1)): round(b * (n - 1)) + 1]
+            seg = p[round(a * (n - 1)) : round(b * (n - 1)) + 1]
             uv, _ = cam.project(seg)
-            boxes.append([float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()),
-                          float(uv[:, 1].max())])
-        return {**topo.to_dict(), "knot_boxes_px": boxes, "fraction_in_workspace": float(inside.mean()),
-                "fell_off_table": bool((p[:, 2] < -0.05).any())}
+            boxes.append([float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())])
+        return {
+            **topo.to_dict(),
+            "knot_boxes_px": boxes,
+            "fraction_in_workspace": float(inside.mean()),
+            "fell_off_table": bool((p[:, 2] < -0.05).any()),
+        }
 
     def labels(self, obs: Observation) -> dict:
         held = self.camera.captures.get(obs.frame_id)

@@ -37,8 +37,11 @@ def trapezoid_progress(t: np.ndarray, length: float, v: float, a: float) -> np.n
     vp = min(v, math.sqrt(length * a))  # the triangular profile's peak
     ta = vp / a
     t = np.clip(t, 0.0, total)
-    s = np.where(t < ta, 0.5 * a * t**2,
-                 np.where(t > total - ta, length - 0.5 * a * (total - t) ** 2, 0.5 * a * ta**2 + vp * (t - ta)))
+    s = np.where(
+        t < ta,
+        0.5 * a * t**2,
+        np.where(t > total - ta, length - 0.5 * a * (total - t) ** 2, 0.5 * a * ta**2 + vp * (t - ta)),
+    )
     return np.clip(s, 0.0, length)
 
 

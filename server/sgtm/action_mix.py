@@ -44,7 +44,13 @@ def action_mix(events: Sequence[TrialEvent]) -> dict:
             p[k] = round(p[k], 2)
     end = next((e.t for e in reversed(events) if isinstance(e, TrialFinished)), events[-1].t if events else 0.0)
     accounted = sum(p[k] for p in per.values() for k in TIME_KEYS)
-    return {"actions": sum(p["count"] for p in per.values()), "per_primitive": per,
-            "recovery_shakes": recoveries, "refused_plans": refused, "table_regrasps": regrasps,
-            "trace_segments": segments, "trial_s": round(end, 2),
-            "between_actions_s": round(max(end - accounted, 0.0), 2)}
+    return {
+        "actions": sum(p["count"] for p in per.values()),
+        "per_primitive": per,
+        "recovery_shakes": recoveries,
+        "refused_plans": refused,
+        "table_regrasps": regrasps,
+        "trace_segments": segments,
+        "trial_s": round(end, 2),
+        "between_actions_s": round(max(end - accounted, 0.0), 2),
+    }

@@ -106,8 +106,16 @@ class TrialFinished(TrialEvent):
 
 
 Event = Annotated[
-    TrialStarted | Captured | Perceived | StopChecked | ActionStarted | PlanRefused | ActionFinished | Fault
-    | GroundTruth | TrialFinished,
+    TrialStarted
+    | Captured
+    | Perceived
+    | StopChecked
+    | ActionStarted
+    | PlanRefused
+    | ActionFinished
+    | Fault
+    | GroundTruth
+    | TrialFinished,
     Field(discriminator="type"),
 ]
 EVENTS: TypeAdapter[Event] = TypeAdapter(Event)

@@ -75,8 +75,10 @@ def rule_a(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRule
 
 
 def rule_b(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
-    return any(isinstance(e, GroundTruth) and (e.fell_off_table or e.fraction_in_workspace < 1 - rules.b_outside)
-               for e in events)
+    return any(
+        isinstance(e, GroundTruth) and (e.fell_off_table or e.fraction_in_workspace < 1 - rules.b_outside)
+        for e in events
+    )
 
 
 def rule_c(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRules) -> bool:
@@ -99,8 +101,9 @@ def rule_d(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRule
     for i, e in enumerate(events):
         if not (isinstance(e, ActionFinished) and e.primitive == "physical_trace" and e.outcome != "knot_found"):
             continue
-        start = next((j for j in range(i, -1, -1) if isinstance(events[j], ActionStarted)
-                      and events[j].index == e.index), None)
+        start = next(
+            (j for j in range(i, -1, -1) if isinstance(events[j], ActionStarted) and events[j].index == e.index), None
+        )
         before = _truth_before(events, start) if start is not None else None
         after = next((x for x in events[i:] if isinstance(x, GroundTruth)), None)
         if before is None or after is None or before.untangled or after.untangled:
@@ -127,6 +130,7 @@ def classify(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRu
     if result.termination_correct:
         return []
     return [m for m, rule in RULES.items() if rule(events, result, rules)]
+
 
 #: The paper's wording of each failure mode (§V-D), shown where operators log them.
 MODE_NAMES = {

@@ -38,8 +38,12 @@ class Grasp:
         return replace(self, yaw=self.yaw + math.pi)
 
     def to_dict(self) -> dict:
-        return {"px": [round(float(self.px[0]), 1), round(float(self.px[1]), 1)],
-                "point": [round(float(v), 4) for v in self.point], "yaw": round(self.yaw, 3), "clear": self.clear}
+        return {
+            "px": [round(float(self.px[0]), 1), round(float(self.px[1]), 1)],
+            "point": [round(float(v), 4) for v in self.point],
+            "yaw": round(self.yaw, 3),
+            "clear": self.clear,
+        }
 
 
 def jaw_yaw(axis: np.ndarray) -> float:
@@ -48,15 +52,16 @@ def jaw_yaw(axis: np.ndarray) -> float:
     return (yaw + math.pi / 2) % math.pi - math.pi / 2
 
 
-def strand_pixels(frame: Frame, valid: np.ndarray, seed: tuple[int, int], radius_px: int,
-                  max_step_m: float) -> np.ndarray:
+def strand_pixels(
+    frame: Frame, valid: np.ndarray, seed: tuple[int, int], radius_px: int, max_step_m: float
+) -> np.ndarray:
     """Pixels (v, u) of the strand through ``seed``: a flood fill over cable pixels whose depth changes by less
     than ``max_step_m`` between neighbours (the code's depth-continuity fill), so it stops at crossings."""
     h, w = valid.shape
     u0, v0 = seed
     # Seed on the strand's ridge (nearest the camera): its edges fall away faster than the step allows.
-    win = frame.depth[max(0, v0 - 3): v0 + 4, max(0, u0 - 3): u0 + 4]
-    ok = valid[max(0, v0 - 3): v0 + 4, max(0, u0 - 3): u0 + 4]
+    win = frame.depth[max(0, v0 - 3) : v0 + 4, max(0, u0 - 3) : u0 + 4]
+    ok = valid[max(0, v0 - 3) : v0 + 4, max(0, u0 - 3) : u0 + 4]
     if ok.any():
         dv, du = np.unravel_index(np.argmin(np.where(ok, win, np.inf)), win.shape)
         v0, u0 = max(0, v0 - 3) + int(dv), max(0, u0 - 3) + int(du)
@@ -71,9 +76,16 @@ def strand_pixels(frame: Frame, valid: np.ndarray, seed: tuple[int, int], radius
     return np.column_stack([vs + r0, us + c0])
 
 
-def grasp_candidates(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspConfig,
-                     avoid: Sequence[np.ndarray] = (), cable_radius_m: float = 0.0025,
-                     max_px: float | None = None, keep_off_px: Sequence[Sequence[float]] = ()) -> list[Grasp]:
+def grasp_candidates(
+    frame: Frame,
+    mask: np.ndarray,
+    px: Sequence[float],
+    cfg: GraspConfig,
+    avoid: Sequence[np.ndarray] = (),
+    cable_radius_m: float = 0.0025,
+    max_px: float | None = None,
+    keep_off_px: Sequence[Sequence[float]] = (),
+) -> list[Grasp]:
     """Grasps near pixel ``px``, best first: candidates on the same strand (no crossing in between) within
     ``cfg.search_m``, scored by foreign strands inside the jaws' clearance, then by distance from the request.
     ``avoid`` are points the jaws must keep ``min_gripper_gap_m`` from (the other gripper); ``keep_off_px``
@@ -118,21 +130,41 @@ def grasp_candidates(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: G
         # Points within the clearance that are not on this strand: off the local axis, or at another height.
         ring = pts_l[np.linalg.norm(pts_l[:, :2] - q[:2], axis=1) < cfg.clearance_m] - q
         off_axis = np.abs(ring[:, 0] * axis[1] - ring[:, 1] * axis[0])
-        foreign = int(np.count_nonzero((off_axis > cfg.off_axis_radii * cable_radius_m)
-                                       | (np.abs(ring[:, 2]) > cfg.off_height_radii * cable_radius_m)))
+        foreign = int(
+            np.count_nonzero(
+                (off_axis > cfg.off_axis_radii * cable_radius_m)
+                | (np.abs(ring[:, 2]) > cfg.off_height_radii * cable_radius_m)
+            )
+        )
         score = foreign + d_anchor[i] / cfg.search_m
         axis3 = np.array([axis[0], axis[1], 0.0])
-        scored.append((score, Grasp((float(strand[i, 1]), float(strand[i, 0])),
-                                    q - np.array([0, 0, cable_radius_m + cfg.grasp_depth_m]), jaw_yaw(axis3), axis3,
-                                    foreign == 0)))
+        scored.append(
+            (
+                score,
+                Grasp(
+                    (float(strand[i, 1]), float(strand[i, 0])),
+                    q - np.array([0, 0, cable_radius_m + cfg.grasp_depth_m]),
+                    jaw_yaw(axis3),
+                    axis3,
+                    foreign == 0,
+                ),
+            )
+        )
     if not scored:
         raise NoGrasp(f"no grasp near ({px[0]:.0f}, {px[1]:.0f}) clear of the other gripper and the plugs")
     scored.sort(key=lambda sg: sg[0])
     return [g for _, g in scored]
 
 
-def plan_grasp(frame: Frame, mask: np.ndarray, px: Sequence[float], cfg: GraspConfig,
-               avoid: Sequence[np.ndarray] = (), cable_radius_m: float = 0.0025,
-               max_px: float | None = None, keep_off_px: Sequence[Sequence[float]] = ()) -> Grasp:
+def plan_grasp(
+    frame: Frame,
+    mask: np.ndarray,
+    px: Sequence[float],
+    cfg: GraspConfig,
+    avoid: Sequence[np.ndarray] = (),
+    cable_radius_m: float = 0.0025,
+    max_px: float | None = None,
+    keep_off_px: Sequence[Sequence[float]] = (),
+) -> Grasp:
     """The best of ``grasp_candidates``. Raises ``NoGrasp``."""
     return grasp_candidates(frame, mask, px, cfg, avoid, cable_radius_m, max_px, keep_off_px)[0]

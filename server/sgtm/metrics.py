@@ -54,21 +54,33 @@ def compute(events: Sequence[TrialEvent], tier: int, reason: str, wall_s: float)
     first_untangled = next((g.t for g in truth if g.untangled), None)
     if truth[0].untangled:
         first_untangled = 0.0
-    k_times = [next(g.t for g in truth if g.n_knots <= n0 - k) for k in range(1, n0 + 1)
-               if any(g.n_knots <= n0 - k for g in truth)]
+    k_times = [
+        next(g.t for g in truth if g.n_knots <= n0 - k)
+        for k in range(1, n0 + 1)
+        if any(g.n_knots <= n0 - k for g in truth)
+    ]
     finished = [e for e in events if isinstance(e, TrialFinished)]
     end_t = finished[-1].t if finished else (events[-1].t if events else 0.0)
     terminated = reason == "terminated"
     final = truth[-1]
     return TrialResult(
-        tier=tier, untangled=first_untangled is not None, untangled_at_end=final.untangled,
-        terminated=terminated, termination_correct=terminated and final.untangled,
+        tier=tier,
+        untangled=first_untangled is not None,
+        untangled_at_end=final.untangled,
+        terminated=terminated,
+        termination_correct=terminated and final.untangled,
         false_termination=terminated and not final.untangled,
         actions=sum(isinstance(e, ActionStarted) for e in events),
-        time_to_untangle_s=first_untangled, time_to_terminate_s=end_t if terminated else None,
-        knots_initial=n0, knots_untangled=max(0, n0 - min(g.n_knots for g in truth)),
-        time_to_untangle_knots_s=k_times, duration_s=end_t, wall_s=wall_s, reason=reason,
-        action_mix=action_mix(events))
+        time_to_untangle_s=first_untangled,
+        time_to_terminate_s=end_t if terminated else None,
+        knots_initial=n0,
+        knots_untangled=max(0, n0 - min(g.n_knots for g in truth)),
+        time_to_untangle_knots_s=k_times,
+        duration_s=end_t,
+        wall_s=wall_s,
+        reason=reason,
+        action_mix=action_mix(events),
+    )
 
 
 # ------------------------------------------------------------------ aggregates
@@ -85,8 +97,12 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 
 def rate(successes: int, n: int) -> dict:
     lo, hi = wilson(successes, n)
-    return {"k": successes, "n": n, "rate": round(successes / n, 4) if n else None, "wilson95": [round(lo, 3),
-                                                                                                 round(hi, 3)]}
+    return {
+        "k": successes,
+        "n": n,
+        "rate": round(successes / n, 4) if n else None,
+        "wilson95": [round(lo, 3), round(hi, 3)],
+    }
 
 
 def _mean(xs: Sequence[float | None]) -> float | None:

@@ -55,8 +55,12 @@ class RecoveryCause(enum.StrEnum):
 
     @classmethod
     def of(cls, outcome: Outcome) -> RecoveryCause:
-        return {Outcome.NO_GRASP: cls.NO_GRASP, Outcome.UNREACHABLE: cls.UNREACHABLE,
-                Outcome.GRASP_MISSED: cls.GRASP_MISSED, Outcome.FAULT: cls.FAULT}.get(outcome, cls.OTHER)
+        return {
+            Outcome.NO_GRASP: cls.NO_GRASP,
+            Outcome.UNREACHABLE: cls.UNREACHABLE,
+            Outcome.GRASP_MISSED: cls.GRASP_MISSED,
+            Outcome.FAULT: cls.FAULT,
+        }.get(outcome, cls.OTHER)
 
 
 @dataclass
@@ -117,8 +121,9 @@ def box_entry_index(path: np.ndarray, box: tuple[float, float, float, float], ma
     return int(hit[0]) if len(hit) else None
 
 
-def knots_by_closeness(percept: Percept, traces: list[TraceResult | None], margin_px: float = 20.0
-                       ) -> list[tuple[KnotDetection, str]]:
+def knots_by_closeness(
+    percept: Percept, traces: list[TraceResult | None], margin_px: float = 20.0
+) -> list[tuple[KnotDetection, str]]:
     """Knots from the one closest to an endpoint: first those a visual trace from an endpoint runs into (sooner
     first), then by image distance to the nearest endpoint, then by confidence; each with the reason."""
     reached: dict[int, tuple[float, str]] = {}
@@ -157,8 +162,9 @@ def knots_by_closeness(percept: Percept, traces: list[TraceResult | None], margi
     return out
 
 
-def closest_knot(percept: Percept, traces: list[TraceResult | None], margin_px: float = 20.0
-                 ) -> tuple[KnotDetection, str]:
+def closest_knot(
+    percept: Percept, traces: list[TraceResult | None], margin_px: float = 20.0
+) -> tuple[KnotDetection, str]:
     """The knot closest to an endpoint (the first of ``knots_by_closeness``)."""
     return knots_by_closeness(percept, traces, margin_px)[0]
 
@@ -202,8 +208,10 @@ class SGTM1(Policy):
         """Shakes from the centroid or a random point; random points keep coming while they are refused."""
         first = self._shake_at(inp, source)
         rest = [self._shake_at(inp, ShakeSource.RANDOM) for _ in range(self.max_refusals)]
-        label = {ShakeSource.CENTROID: "shake from the cable's centroid", ShakeSource.RANDOM:
-                 "shake from a random point"}
+        label = {
+            ShakeSource.CENTROID: "shake from the cable's centroid",
+            ShakeSource.RANDOM: "shake from a random point",
+        }
         return [(first, label[source])] + [(p, label[ShakeSource.RANDOM]) for p in rest]
 
     def _endpoint_order(self, inp: PolicyInput) -> list[int]:
@@ -222,15 +230,22 @@ class SGTM1(Policy):
         opts: list[tuple[PrimitiveParams, str]] = []
         if len(eps) >= 2:
             top = sorted(range(len(eps)), key=lambda i: -eps[i].score)[:2]
-            opts.append((ReidemeisterParams((eps[top[0]].px, eps[top[1]].px),
-                                            (tr[top[0]] if top[0] < len(tr) else None,
-                                             tr[top[1]] if top[1] < len(tr) else None)),
-                         "both endpoints visible"))
+            opts.append(
+                (
+                    ReidemeisterParams(
+                        (eps[top[0]].px, eps[top[1]].px),
+                        (tr[top[0]] if top[0] < len(tr) else None, tr[top[1]] if top[1] < len(tr) else None),
+                    ),
+                    "both endpoints visible",
+                )
+            )
         if eps and (len(eps) >= 2 or self.last_primitive != Primitive.SHAKE):
             # One endpoint (or both, but not both graspable): shake from one (paper: one endpoint visible).
             why = "one endpoint visible" if len(eps) == 1 else "both endpoints visible, but not both graspable"
-            opts += [(self._shake_at(inp, ShakeSource.ENDPOINT, eps[i].px, tr[i] if i < len(tr) else None), why)
-                     for i in self._endpoint_order(inp)]
+            opts += [
+                (self._shake_at(inp, ShakeSource.ENDPOINT, eps[i].px, tr[i] if i < len(tr) else None), why)
+                for i in self._endpoint_order(inp)
+            ]
             if len(eps) == 1:
                 return opts
         if not eps:
@@ -244,14 +259,21 @@ class SGTM1(Policy):
         if inp.percept.knots:
             opts += [(DualCageParams(k), why) for k, why in knots_by_closeness(inp.percept, inp.traces)]
             # A knot the arms cannot reach: shake from it, which lays it down near the middle of the workspace.
-            opts += [(self._shake_at(inp, ShakeSource.KNOT, k.center), "no reachable knot: bring it into reach")
-                     for k, _ in knots_by_closeness(inp.percept, inp.traces)]
+            opts += [
+                (self._shake_at(inp, ShakeSource.KNOT, k.center), "no reachable knot: bring it into reach")
+                for k, _ in knots_by_closeness(inp.percept, inp.traces)
+            ]
         elif eps:
             order = self._endpoint_order(inp)
             trace = [inp.traces[i] if i < len(inp.traces) else None for i in range(len(eps))]
             opts += [(TraceParams(eps[i].px, trace[i]), "no knots detected") for i in order]
-            opts += [(self._shake_at(inp, ShakeSource.ENDPOINT, eps[i].px, trace[i]),
-                      "no endpoint to trace from is reachable: bring one into reach") for i in order]
+            opts += [
+                (
+                    self._shake_at(inp, ShakeSource.ENDPOINT, eps[i].px, trace[i]),
+                    "no endpoint to trace from is reachable: bring one into reach",
+                )
+                for i in order
+            ]
         else:
             return []
         return opts + self._fallback_shakes(inp, ShakeSource.CENTROID)
@@ -276,8 +298,9 @@ class SGTM1(Policy):
             choice = self._first(self._fallback_shakes(inp, source))
             if choice is not None:
                 self.phase = Phase.UNTANGLING  # knot detection after the recovery
-                return Decision(choice[0], f"recovery after a failed {self.last_primitive}: {choice[1]}",
-                                recovery=self.recover)
+                return Decision(
+                    choice[0], f"recovery after a failed {self.last_primitive}: {choice[1]}", recovery=self.recover
+                )
         phase = self._entry_phase
         if phase is Phase.PERCEPTION:
             choice = self._first(self._perception_options(inp))

@@ -12,8 +12,9 @@ T2_CELLS = [(t, s) for t in Tightness for s in Separation]
 KNOTS = tuple(Knot)
 
 
-def protocol(tiers: list[int], per_tier: int, seed: int, policy: str, perception: str,
-             time_cap_s: float | None = None) -> list[TrialSpec]:
+def protocol(
+    tiers: list[int], per_tier: int, seed: int, policy: str, perception: str, time_cap_s: float | None = None
+) -> list[TrialSpec]:
     """N trials per tier, spread evenly over the tier's cells (and knot types in tier 1)."""
     out = []
     for tier in tiers:
@@ -25,8 +26,9 @@ def protocol(tiers: list[int], per_tier: int, seed: int, policy: str, perception
             elif tier == 2:
                 t, s = T2_CELLS[i % len(T2_CELLS)]
                 kw = {"tightness": t, "separation": s}
-            out.append(TrialSpec(tier=tier, seed=seed + i, policy=policy, perception=perception,
-                                 time_cap_s=time_cap_s, **kw))
+            out.append(
+                TrialSpec(tier=tier, seed=seed + i, policy=policy, perception=perception, time_cap_s=time_cap_s, **kw)
+            )
     return out
 
 

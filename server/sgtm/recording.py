@@ -33,9 +33,11 @@ class TrialRecorder:
         cv2.imwrite(f"{stem}_depth.png", depth_png(obs.depth))
         if not self._camera_written:
             k = obs.intrinsics
-            cam = {"intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width,
-                                  "height": k.height},
-                   "T_base_camera": np.asarray(obs.T_base_camera).tolist(), "depth_png_scale_m": 1e-4}
+            cam = {
+                "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width, "height": k.height},
+                "T_base_camera": np.asarray(obs.T_base_camera).tolist(),
+                "depth_png_scale_m": 1e-4,
+            }
             (self.out / "camera.json").write_text(json.dumps(cam, indent=1))
             self._camera_written = True
 

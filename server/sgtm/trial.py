@@ -49,8 +49,7 @@ class TrialRun:
     events: list[TrialEvent] = field(default_factory=list)
 
 
-def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 4
-                 ) -> tuple:
+def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 4) -> tuple:
     """Percept, cable mask, visual traces from the endpoints and a thinned list of cable pixels."""
     percept = perception.perceive(frame)
     mask = perception.mask(frame)
@@ -68,9 +67,17 @@ def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 
 class TrialLoop:
     """Runs one trial of ``spec`` on ``session`` and returns its scored result and full event list."""
 
-    def __init__(self, spec: TrialSpec, session: RobotSession, *, cfg: SGTMConfig | None = None,
-                 perception: PerceptionBackend | None = None, policy: Policy | None = None,
-                 sink: Sink | None = None, cancel: asyncio.Event | None = None) -> None:
+    def __init__(
+        self,
+        spec: TrialSpec,
+        session: RobotSession,
+        *,
+        cfg: SGTMConfig | None = None,
+        perception: PerceptionBackend | None = None,
+        policy: Policy | None = None,
+        sink: Sink | None = None,
+        cancel: asyncio.Event | None = None,
+    ) -> None:
         self.spec = spec
         self.session = session
         self.cfg = cfg or SGTMConfig()
@@ -102,24 +109,35 @@ class TrialLoop:
         if self.truth is None:
             return
         s = await asyncio.to_thread(self.truth.snapshot)
-        await self.emit(GroundTruthEvent(after_action=after, knot_type=s["knot_type"], n_knots=s["n_knots"],
-                                         intervals=[list(i) for i in s["intervals"]], untangled=s["untangled"],
-                                         knot_boxes_px=s["knot_boxes_px"],
-                                         fraction_in_workspace=s["fraction_in_workspace"],
-                                         fell_off_table=s["fell_off_table"]))
+        await self.emit(
+            GroundTruthEvent(
+                after_action=after,
+                knot_type=s["knot_type"],
+                n_knots=s["n_knots"],
+                intervals=[list(i) for i in s["intervals"]],
+                untangled=s["untangled"],
+                knot_boxes_px=s["knot_boxes_px"],
+                fraction_in_workspace=s["fraction_in_workspace"],
+                fell_off_table=s["fell_off_table"],
+            )
+        )
 
     # --------------------------------------------------------------- loop
     async def _look(self, ctx: TrialContext) -> tuple[Scene, PolicyInput]:
         frame, obs = await ctx.observe("perceive")
-        (percept, mask, traces, cable_px), dt = await ctx.compute(
-            lambda f=frame: scene_inputs(self.perception, f))
-        await self.emit(Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
-                                  knots=[k.to_dict() for k in percept.knots], compute_s=round(dt, 4),
-                                  traces=[t.to_dict() if t is not None else {} for t in traces]))
+        (percept, mask, traces, cable_px), dt = await ctx.compute(lambda f=frame: scene_inputs(self.perception, f))
+        await self.emit(
+            Perceived(
+                frame_id=obs.frame_id,
+                endpoints=[e.to_dict() for e in percept.endpoints],
+                knots=[k.to_dict() for k in percept.knots],
+                compute_s=round(dt, 4),
+                traces=[t.to_dict() if t is not None else {} for t in traces],
+            )
+        )
         return Scene(frame, mask, tuple(e.px for e in percept.endpoints)), PolicyInput(percept, traces, cable_px)
 
-    async def _execute(self, ctx: TrialContext, decision: Decision, plan, index: int) -> tuple[PrimitiveOutcome,
-                                                                                                   bool]:
+    async def _execute(self, ctx: TrialContext, decision: Decision, plan, index: int) -> tuple[PrimitiveOutcome, bool]:
         """Run a planned primitive; returns its outcome and whether a robot fault happened."""
         prim = decision.primitive
         assert prim is not None
@@ -137,22 +155,45 @@ class TrialLoop:
         except TrialTimeout:
             return PrimitiveOutcome(Outcome.TIMEOUT), False
         except TrialCancelled:
-            await self.emit(ActionFinished(index=index, primitive=prim, outcome=Outcome.CANCELLED.value,
-                                           duration_s=round(await self._clock() - t_action, 3)))
+            await self.emit(
+                ActionFinished(
+                    index=index,
+                    primitive=prim,
+                    outcome=Outcome.CANCELLED.value,
+                    duration_s=round(await self._clock() - t_action, 3),
+                )
+            )
             raise
 
     async def run(self) -> TrialRun:
         cfg = self.cfg
         self._t0 = await self._clock()
-        ctx = TrialContext(CancelPoints(self.robot, self.cancel), self.session.camera, self.perception, cfg,
-                           self.emit, deadline_s=self._t0 + self.cap_s, truth=self.truth,
-                           cable_radius_m=self.session.cable_radius_m, cancel=self.cancel)
+        ctx = TrialContext(
+            CancelPoints(self.robot, self.cancel),
+            self.session.camera,
+            self.perception,
+            cfg,
+            self.emit,
+            deadline_s=self._t0 + self.cap_s,
+            truth=self.truth,
+            cable_radius_m=self.session.cable_radius_m,
+            cancel=self.cancel,
+        )
         self.ctx = ctx
         pol = self.policy
         wall0 = time.perf_counter()
-        await self.emit(TrialStarted(config={**self.spec.to_dict(), "policy": pol.name,
-                                             "perception": self.perception.name, "tier": self.spec.tier},
-                                     start_state=self.session.start_state or {}, cap_s=self.cap_s))
+        await self.emit(
+            TrialStarted(
+                config={
+                    **self.spec.to_dict(),
+                    "policy": pol.name,
+                    "perception": self.perception.name,
+                    "tier": self.spec.tier,
+                },
+                start_state=self.session.start_state or {},
+                cap_s=self.cap_s,
+            )
+        )
         await self._snapshot(-1)
         reason = "time_cap"
         index = 0
@@ -179,17 +220,29 @@ class TrialLoop:
                         break
                     continue
                 idle = 0
-                await self.emit(ActionStarted(index=index, primitive=decision.primitive,
-                                              params=decision.params.to_dict(), reason=decision.reason,
-                                              recovery=decision.recovery.value if decision.recovery else None))
+                await self.emit(
+                    ActionStarted(
+                        index=index,
+                        primitive=decision.primitive,
+                        params=decision.params.to_dict(),
+                        reason=decision.reason,
+                        recovery=decision.recovery.value if decision.recovery else None,
+                    )
+                )
                 t_action = await self._clock()
                 outcome, faulted = await self._execute(ctx, decision, plan, index)
                 faults_in_row = faults_in_row + 1 if faulted else 0
                 now = await self._clock()
-                await self.emit(ActionFinished(index=index, primitive=decision.primitive,
-                                               outcome=outcome.status.value,
-                                               duration_s=round(now - t_action, 3), detail=outcome.detail,
-                                               timing=_timing(now - t_cycle, ctx.books.since(books0))))
+                await self.emit(
+                    ActionFinished(
+                        index=index,
+                        primitive=decision.primitive,
+                        outcome=outcome.status.value,
+                        duration_s=round(now - t_action, 3),
+                        detail=outcome.detail,
+                        timing=_timing(now - t_cycle, ctx.books.since(books0)),
+                    )
+                )
                 pol.observe(decision.primitive, outcome)
                 await self._snapshot(index)
                 index += 1
@@ -213,16 +266,19 @@ class TrialLoop:
         self.events.append(finish)
         result = compute(self.events, self.spec.tier, reason, wall)
         result.failure_modes = classify(self.events, result) if self.truth is not None else []
-        result.wall_profile = {**self.session.wall_profile(),
-                               "perception_s": round(ctx.books.perception_s, 2),
-                               "planning_s": round(ctx.books.planning_s, 2)}
+        result.wall_profile = {
+            **self.session.wall_profile(),
+            "perception_s": round(ctx.books.perception_s, 2),
+            "planning_s": round(ctx.books.planning_s, 2),
+        }
         finish.result = result.to_dict()
         if self.sink is not None:
             await self.sink(finish, None)
         return TrialRun(result, self.events)
 
-    async def _choose(self, ctx: TrialContext, scene: Scene | None, inp: PolicyInput | None
-                      ) -> tuple[Decision, object | None]:
+    async def _choose(
+        self, ctx: TrialContext, scene: Scene | None, inp: PolicyInput | None
+    ) -> tuple[Decision, object | None]:
         """The policy's next decision with its plan; refused plans are logged and the policy chooses again on
         the same frame. Returns (decision, None) when it chose nothing."""
         while True:
@@ -233,8 +289,14 @@ class TrialLoop:
                 return decision, await plan_primitive(ctx, scene, decision.params)
             except NoGrasp as e:
                 outcome = Outcome.UNREACHABLE if e.unreachable else Outcome.NO_GRASP
-                await self.emit(PlanRefused(primitive=decision.primitive, params=decision.params.to_dict(),
-                                            outcome=outcome.value, detail=str(e)))
+                await self.emit(
+                    PlanRefused(
+                        primitive=decision.primitive,
+                        params=decision.params.to_dict(),
+                        outcome=outcome.value,
+                        detail=str(e),
+                    )
+                )
                 self.policy.refused(decision, outcome)
 
 
@@ -244,8 +306,12 @@ class _ResetFailed(Exception):
 
 def _timing(cycle_s: float, books: TimeBooks) -> dict[str, float]:
     compute_s = books.perception_s + books.planning_s + books.capture_s
-    return {"robot_s": round(max(cycle_s - compute_s, 0.0), 3), "capture_s": round(books.capture_s, 3),
-            "perception_s": round(books.perception_s, 3), "planning_s": round(books.planning_s, 3)}
+    return {
+        "robot_s": round(max(cycle_s - compute_s, 0.0), 3),
+        "capture_s": round(books.capture_s, 3),
+        "perception_s": round(books.perception_s, 3),
+        "planning_s": round(books.planning_s, 3),
+    }
 
 
 __all__ = ["Sink", "TrialLoop", "TrialRun", "scene_inputs"]

@@ -86,8 +86,10 @@ def flexcomp_xml(cfg: CableConfig, z0: float) -> str:
 
 def add_connectors(spec: mujoco.MjSpec, cfg: CableConfig) -> None:
     """Attach the plug spheres to the end vertex bodies of an already parsed flexcomp."""
-    ends = (range(0, cfg.connectors[0].n_vertices),
-            range(cfg.n_vertices - 1, cfg.n_vertices - 1 - cfg.connectors[1].n_vertices, -1))
+    ends = (
+        range(0, cfg.connectors[0].n_vertices),
+        range(cfg.n_vertices - 1, cfg.n_vertices - 1 - cfg.connectors[1].n_vertices, -1),
+    )
     for conn, idx in zip(cfg.connectors, ends, strict=False):
         for k, i in enumerate(idx):
             geom = spec.body(f"cable_{i}").add_geom()

@@ -22,8 +22,9 @@ def trim_to_length(points: np.ndarray, length_m: float, n: int) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, k]) for k in range(points.shape[1])], axis=1)
 
 
-def serpentine(length_m: float, n: int, center: tuple[float, float], width_m: float, z_m: float,
-               turns: int = 4) -> np.ndarray:
+def serpentine(
+    length_m: float, n: int, center: tuple[float, float], width_m: float, z_m: float, turns: int = 4
+) -> np.ndarray:
     """A flat S-shaped layout of exactly ``length_m``, runs along y at most ``width_m`` long."""
     gap = 0.06
     run = min((length_m - turns * np.pi * gap / 2) / (turns + 1), width_m)
@@ -153,8 +154,16 @@ def rotate_z(points: np.ndarray, angle: float) -> np.ndarray:
     return points @ r.T
 
 
-def path_of_length(a: np.ndarray, b: np.ndarray, length_m: float, z_m: float, rng: np.random.Generator,
-                   side: np.ndarray | None = None, max_amplitude_m: float = 0.1, samples: int = 400) -> np.ndarray:
+def path_of_length(
+    a: np.ndarray,
+    b: np.ndarray,
+    length_m: float,
+    z_m: float,
+    rng: np.random.Generator,
+    side: np.ndarray | None = None,
+    max_amplitude_m: float = 0.1,
+    samples: int = 400,
+) -> np.ndarray:
     """A flat wavy path from a to b whose length is exactly ``length_m`` (≥ |b − a|).
 
     With ``side`` (a 2-D direction) the waves bulge only toward that side of the chord, away from obstacles.
@@ -198,8 +207,16 @@ def path_of_length(a: np.ndarray, b: np.ndarray, length_m: float, z_m: float, rn
     return np.column_stack([p2, np.full(samples, z_m)])
 
 
-def flat_spiral(center: np.ndarray, entry: np.ndarray, length_m: float, z_m: float, rng: np.random.Generator,
-                spacing_m: float = 0.014, min_radius_m: float = 0.03, samples: int = 600) -> np.ndarray:
+def flat_spiral(
+    center: np.ndarray,
+    entry: np.ndarray,
+    length_m: float,
+    z_m: float,
+    rng: np.random.Generator,
+    spacing_m: float = 0.014,
+    min_radius_m: float = 0.03,
+    samples: int = 600,
+) -> np.ndarray:
     """A flat inward spiral of ``length_m`` that starts at ``entry`` and winds toward ``center``.
 
     Slack lies coiled without crossings, so a long tail fits a small patch of table; its inner end is where a

@@ -89,9 +89,7 @@ def actuator_xml(arm: Arm, cfg: GripperConfig) -> str:
         f'forcerange="-{f} {f}" forcelimited="true"/>'
         for ax in "xyz"
     )
-    return slides + (
-        f'\n<position name="{n}_wrist_act" joint="{n}_wrist" kp="{cfg.wrist_kp}" kv="{cfg.wrist_kv}"/>'
-    )
+    return slides + (f'\n<position name="{n}_wrist_act" joint="{n}_wrist" kp="{cfg.wrist_kp}" kv="{cfg.wrist_kv}"/>')
 
 
 def equality_xml(arm: Arm, anchor_body: str, twist_joint: str) -> str:

@@ -65,14 +65,21 @@ def endpoint_labels(points: np.ndarray, capture: Capture, cable: CableConfig, cf
             arc = capture.arclength[v0:v1, u0:u1][disc]
             near = np.isfinite(arc) & (np.abs(arc - s[end]) <= cfg.visible_window_m)
             visible = bool(disc.sum() and near.mean() >= cfg.visible_fraction)
-        out.append({"px": [round(float(u), 2), round(float(v), 2)], "score": 1.0,
-                    "point": [round(float(x), 5) for x in points[end]], "end": conn.name,
-                    "s_m": round(float(s[end]), 4), "in_frame": in_frame, "visible": visible})
+        out.append(
+            {
+                "px": [round(float(u), 2), round(float(v), 2)],
+                "score": 1.0,
+                "point": [round(float(x), 5) for x in points[end]],
+                "end": conn.name,
+                "s_m": round(float(s[end]), 4),
+                "in_frame": in_frame,
+                "visible": visible,
+            }
+        )
     return out
 
 
-def _pull_points(points: np.ndarray, s: np.ndarray, lo: int, hi: int, capture: Capture,
-                 cfg: LabelConfig) -> list[int]:
+def _pull_points(points: np.ndarray, s: np.ndarray, lo: int, hi: int, capture: Capture, cfg: LabelConfig) -> list[int]:
     """Two vertices inside the knot interval that a cage can take, as far apart in the image as possible."""
     cam = capture.camera
     idx = np.arange(lo, hi + 1)
@@ -83,8 +90,7 @@ def _pull_points(points: np.ndarray, s: np.ndarray, lo: int, hi: int, capture: C
     for k, i in enumerate(idx):
         other = np.abs(s - s[i]) > cfg.strand_gap_m
         clear[k] = np.min(np.linalg.norm(xy[other] - xy[i], axis=1)) if other.any() else np.inf
-    for need_visible, min_clear in ((True, cfg.clearance_m), (True, cfg.clearance_m / 2), (True, 0.0),
-                                    (False, 0.0)):
+    for need_visible, min_clear in ((True, cfg.clearance_m), (True, cfg.clearance_m / 2), (True, 0.0), (False, 0.0)):
         ok = (visible | (not need_visible)) & (clear >= min_clear)
         cand = idx[ok]
         if len(cand) < 2:
@@ -98,8 +104,9 @@ def _pull_points(points: np.ndarray, s: np.ndarray, lo: int, hi: int, capture: C
     return [lo, hi]
 
 
-def knot_labels(points: np.ndarray, topo: Topology, capture: Capture, cable: CableConfig,
-                cfg: LabelConfig) -> list[dict]:
+def knot_labels(
+    points: np.ndarray, topo: Topology, capture: Capture, cable: CableConfig, cfg: LabelConfig
+) -> list[dict]:
     cam = capture.camera
     s = _arclength(points)
     total = s[-1]
@@ -120,14 +127,18 @@ def knot_labels(points: np.ndarray, topo: Topology, capture: Capture, cable: Cab
             continue  # the knot lies outside the frame
         pulls = _pull_points(points, s, lo, hi, capture, cfg)
         puv, _ = cam.project(points[pulls])
-        out.append({
-            "box": [round(u0, 2), round(v0, 2), round(u1, 2), round(v1, 2)],
-            "class": str(Knot.of_knot_type(t) or "other"), "score": 1.0,
-            "pull_points": [[round(float(x), 2) for x in p] for p in puv],
-            "knot_type": t, "interval_s": [round(a, 5), round(b, 5)],
-            "pull_points_s_m": [round(float(s[i]), 4) for i in pulls],
-            "pull_points_3d": [[round(float(x), 5) for x in points[i]] for i in pulls],
-        })
+        out.append(
+            {
+                "box": [round(u0, 2), round(v0, 2), round(u1, 2), round(v1, 2)],
+                "class": str(Knot.of_knot_type(t) or "other"),
+                "score": 1.0,
+                "pull_points": [[round(float(x), 2) for x in p] for p in puv],
+                "knot_type": t,
+                "interval_s": [round(a, 5), round(b, 5)],
+                "pull_points_s_m": [round(float(s[i]), 4) for i in pulls],
+                "pull_points_3d": [[round(float(x), 5) for x in points[i]] for i in pulls],
+            }
+        )
     return out
 
 
@@ -141,14 +152,20 @@ def crossing_labels(points: np.ndarray, capture: Capture) -> list[dict]:
         pix = uv[ia] + (a - ia) * (uv[min(ia + 1, len(uv) - 1)] - uv[ia])
         sa, sb = np.interp(a, np.arange(len(s)), s), np.interp(b, np.arange(len(s)), s)
         over, under = (sa, sb) if a_over else (sb, sa)
-        out.append({"px": [round(float(pix[0]), 2), round(float(pix[1]), 2)], "over_s_m": round(float(over), 4),
-                    "under_s_m": round(float(under), 4),
-                    "over_visible": _shows(capture, pix, float(over), 0.02)})
+        out.append(
+            {
+                "px": [round(float(pix[0]), 2), round(float(pix[1]), 2)],
+                "over_s_m": round(float(over), 4),
+                "under_s_m": round(float(under), 4),
+                "over_visible": _shows(capture, pix, float(over), 0.02),
+            }
+        )
     return out
 
 
-def scene_labels(points: np.ndarray, topo: Topology, capture: Capture, cable: CableConfig,
-                 cfg: LabelConfig | None = None) -> dict:
+def scene_labels(
+    points: np.ndarray, topo: Topology, capture: Capture, cable: CableConfig, cfg: LabelConfig | None = None
+) -> dict:
     """Every label of one frame as the JSON-ready dict written to ``labels.json``."""
     cfg = cfg or LabelConfig()
     p = np.asarray(points, dtype=np.float64)

@@ -61,8 +61,9 @@ class ProbeConfig:
     min_laid_twist_rad: float = 1.0  # less twist than this laid down is no stored twist to retain
 
 
-def twisted_loop(turns: float = 3.0, seed: int = 0, cfg: WorldConfig | None = None,
-                 probe: ProbeConfig | None = None) -> TwistProbe:
+def twisted_loop(
+    turns: float = 3.0, seed: int = 0, cfg: WorldConfig | None = None, probe: ProbeConfig | None = None
+) -> TwistProbe:
     """Paper failure mode C probe: does twist put into the cable by the wrist make loops that survive dangling,
     and survive lying on the table released (twist a real cable keeps) and being picked up again?
 

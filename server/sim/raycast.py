@@ -31,8 +31,11 @@ def _project(px, py, pz, o, rot, fx, fy, cx, cy):  # pragma: no cover - compiled
 def _ray_dir(u, v, rot, fx, fy, cx, cy):  # pragma: no cover - compiled
     a = (u - cx) / fx
     b = (v - cy) / fy
-    return (rot[0, 0] * a + rot[0, 1] * b + rot[0, 2], rot[1, 0] * a + rot[1, 1] * b + rot[1, 2],
-            rot[2, 0] * a + rot[2, 1] * b + rot[2, 2])
+    return (
+        rot[0, 0] * a + rot[0, 1] * b + rot[0, 2],
+        rot[1, 0] * a + rot[1, 1] * b + rot[1, 2],
+        rot[2, 0] * a + rot[2, 1] * b + rot[2, 2],
+    )
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy", fastmath=True)
@@ -122,9 +125,11 @@ def _box_corner(bx, k):  # pragma: no cover - compiled
     sx = 1.0 if k & 1 else -1.0
     sy = 1.0 if k & 2 else -1.0
     sz = 1.0 if k & 4 else -1.0
-    return (bx[0] + sx * bx[12] * bx[3] + sy * bx[13] * bx[4] + sz * bx[14] * bx[5],
-            bx[1] + sx * bx[12] * bx[6] + sy * bx[13] * bx[7] + sz * bx[14] * bx[8],
-            bx[2] + sx * bx[12] * bx[9] + sy * bx[13] * bx[10] + sz * bx[14] * bx[11])
+    return (
+        bx[0] + sx * bx[12] * bx[3] + sy * bx[13] * bx[4] + sz * bx[14] * bx[5],
+        bx[1] + sx * bx[12] * bx[6] + sy * bx[13] * bx[7] + sz * bx[14] * bx[8],
+        bx[2] + sx * bx[12] * bx[9] + sy * bx[13] * bx[10] + sz * bx[14] * bx[11],
+    )
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)

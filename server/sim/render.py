@@ -106,8 +106,14 @@ def cable_primitives(points: np.ndarray, cable: CableConfig, sensor: SensorConfi
         s1.append(s[idx])
         albedo.append(np.full(len(idx), sensor.connector_albedo))
     caps_a = np.vstack(caps)
-    return Primitives(caps_a, np.zeros((0, raycast.BOX_WIDTH)), np.full(len(caps_a), PixelKind.CABLE, np.uint8),
-                      np.concatenate(s0), np.concatenate(s1), np.concatenate(albedo))
+    return Primitives(
+        caps_a,
+        np.zeros((0, raycast.BOX_WIDTH)),
+        np.full(len(caps_a), PixelKind.CABLE, np.uint8),
+        np.concatenate(s0),
+        np.concatenate(s1),
+        np.concatenate(albedo),
+    )
 
 
 def gripper_primitives(world: World, sensor: SensorConfig) -> Primitives:
@@ -130,28 +136,78 @@ def gripper_primitives(world: World, sensor: SensorConfig) -> Primitives:
     capsules = np.asarray(caps, dtype=np.float64).reshape(-1, raycast.CAPSULE_WIDTH)
     box_arr = np.asarray(boxes, dtype=np.float64).reshape(-1, raycast.BOX_WIDTH)
     nan = np.full(len(capsules), np.nan)
-    return Primitives(capsules, box_arr, np.asarray(ckind + bkind, dtype=np.uint8), nan, nan.copy(),
-                      np.full(len(capsules) + len(box_arr), sensor.gripper_albedo))
+    return Primitives(
+        capsules,
+        box_arr,
+        np.asarray(ckind + bkind, dtype=np.uint8),
+        nan,
+        nan.copy(),
+        np.full(len(capsules) + len(box_arr), sensor.gripper_albedo),
+    )
 
 
 def merge(*parts: Primitives) -> Primitives:
     """One primitive list: all capsules (in order) then all boxes, labels aligned to that order."""
     nc = [len(p.capsules) for p in parts]
-    kind = np.concatenate([p.kind[:n] for p, n in zip(parts, nc, strict=True)]
-                          + [p.kind[n:] for p, n in zip(parts, nc, strict=True)])
-    albedo = np.concatenate([p.albedo[:n] for p, n in zip(parts, nc, strict=True)]
-                            + [p.albedo[n:] for p, n in zip(parts, nc, strict=True)])
+    kind = np.concatenate(
+        [p.kind[:n] for p, n in zip(parts, nc, strict=True)] + [p.kind[n:] for p, n in zip(parts, nc, strict=True)]
+    )
+    albedo = np.concatenate(
+        [p.albedo[:n] for p, n in zip(parts, nc, strict=True)] + [p.albedo[n:] for p, n in zip(parts, nc, strict=True)]
+    )
     s0 = np.concatenate([p.s0 for p in parts])
     s1 = np.concatenate([p.s1 for p in parts])
     nb = sum(len(p.boxes) for p in parts)
-    return Primitives(np.vstack([p.capsules for p in parts]), np.vstack([p.boxes for p in parts]), kind,
-                      np.concatenate([s0, np.full(nb, np.nan)]), np.concatenate([s1, np.full(nb, np.nan)]), albedo)
+    return Primitives(
+        np.vstack([p.capsules for p in parts]),
+        np.vstack([p.boxes for p in parts]),
+        kind,
+        np.concatenate([s0, np.full(nb, np.nan)]),
+        np.concatenate([s1, np.full(nb, np.nan)]),
+        albedo,
+    )
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def _sensor(dirty, lo, hi, o, rays, t_buf, prim, frac, cos_view, cos_light, shadowed, p_albedo, p_kind, p_s0, p_s1,
-            bg_albedo, bg_kind, bg_cos_view, bg_cos_light, noise, noise2, ox, oy, sigma0, range0, step, min_cos, rmin,
-            rmax, ambient, diffuse, gnoise, depth, points, gray_f, kind, arclength):  # pragma: no cover
+def _sensor(
+    dirty,
+    lo,
+    hi,
+    o,
+    rays,
+    t_buf,
+    prim,
+    frac,
+    cos_view,
+    cos_light,
+    shadowed,
+    p_albedo,
+    p_kind,
+    p_s0,
+    p_s1,
+    bg_albedo,
+    bg_kind,
+    bg_cos_view,
+    bg_cos_light,
+    noise,
+    noise2,
+    ox,
+    oy,
+    sigma0,
+    range0,
+    step,
+    min_cos,
+    rmin,
+    rmax,
+    ambient,
+    diffuse,
+    gnoise,
+    depth,
+    points,
+    gray_f,
+    kind,
+    arclength,
+):  # pragma: no cover
     """Per pixel: ground-truth labels from the noise-free buffers, then the sensor's depth, cloud and intensity."""
     for v in range(t_buf.shape[0]):
         for u in range(lo[v], hi[v] + 1):
@@ -231,8 +287,13 @@ class Renderer:
 
     NOISE_MARGIN = 64
 
-    def __init__(self, camera: CameraConfig | Camera | None = None, sensor: SensorConfig | None = None,
-                 table: TableConfig | None = None, cable: CableConfig | None = None) -> None:
+    def __init__(
+        self,
+        camera: CameraConfig | Camera | None = None,
+        sensor: SensorConfig | None = None,
+        table: TableConfig | None = None,
+        cable: CableConfig | None = None,
+    ) -> None:
         self.camera = camera if isinstance(camera, Camera) else Camera(camera or CameraConfig())
         self.sensor = sensor or SensorConfig()
         self.table = table or TableConfig()
@@ -254,12 +315,18 @@ class Renderer:
         self._table_rect = np.array([*self.table.x_range_m, *self.table.y_range_m], dtype=np.float64)
         ph, pw = h + pad_v, w + pad_u
         self._scratch = {
-            "prim": np.empty((h, w), np.int32), "frac": np.empty((h, w), np.float32),
-            "cos_view": np.empty((h, w), np.float32), "cos_light": np.empty((h, w), np.float32),
-            "shadowed": np.empty((h, w), np.bool_), "proj_t": np.empty((ph, pw), np.float32),
-            "proj_prim": np.empty((ph, pw), np.int32), "proj_f": np.empty((ph, pw), np.float32),
-            "gray_f": np.empty((h, w), np.float32), "dirty": np.empty((h, w), np.bool_),
-            "lo": np.empty(h, np.int64), "hi": np.empty(h, np.int64),
+            "prim": np.empty((h, w), np.int32),
+            "frac": np.empty((h, w), np.float32),
+            "cos_view": np.empty((h, w), np.float32),
+            "cos_light": np.empty((h, w), np.float32),
+            "shadowed": np.empty((h, w), np.bool_),
+            "proj_t": np.empty((ph, pw), np.float32),
+            "proj_prim": np.empty((ph, pw), np.int32),
+            "proj_f": np.empty((ph, pw), np.float32),
+            "gray_f": np.empty((h, w), np.float32),
+            "dirty": np.empty((h, w), np.bool_),
+            "lo": np.empty(h, np.int64),
+            "hi": np.empty(h, np.int64),
         }
         self._variants = self._make_variants(self.sensor.background_variants)
 
@@ -271,8 +338,13 @@ class Renderer:
             t_table = (0.0 - o[2]) / rays[..., 2]
             t_floor = (t.floor_z_m - o[2]) / rays[..., 2]
         hit = o + t_table[..., None] * rays
-        on_table = ((hit[..., 0] >= t.x_range_m[0]) & (hit[..., 0] <= t.x_range_m[1])
-                    & (hit[..., 1] >= t.y_range_m[0]) & (hit[..., 1] <= t.y_range_m[1]) & (t_table > 0))
+        on_table = (
+            (hit[..., 0] >= t.x_range_m[0])
+            & (hit[..., 0] <= t.x_range_m[1])
+            & (hit[..., 1] >= t.y_range_m[0])
+            & (hit[..., 1] <= t.y_range_m[1])
+            & (t_table > 0)
+        )
         bg_t = np.where(on_table, t_table, np.where(t_floor > 0, t_floor, np.inf))
         self._bg_t = bg_t.astype(np.float32)
         self._bg_prim = np.where(on_table, -1, -2).astype(np.int32)
@@ -287,8 +359,9 @@ class Renderer:
 
     def render_world(self, world: World) -> Capture:
         """Frame of the world as it is now: cable, plugs and both grippers."""
-        prims = merge(cable_primitives(world.cable_points(), world.cfg.cable, self.sensor),
-                      gripper_primitives(world, self.sensor))
+        prims = merge(
+            cable_primitives(world.cable_points(), world.cfg.cable, self.sensor), gripper_primitives(world, self.sensor)
+        )
         return self.render(prims)
 
     def render_cable(self, points: np.ndarray) -> Capture:
@@ -305,12 +378,40 @@ class Renderer:
         boxes = np.ascontiguousarray(prims.boxes, dtype=np.float64)
         t_buf = self._bg_t.copy()
         np.copyto(b["prim"], self._bg_prim)
-        raycast.cast(cam.origin, cam.rotation, k.fx, k.fy, k.cx, k.cy, caps, boxes, cam.projector_origin,
-                     t_buf, b["prim"], b["frac"], b["cos_view"], b["cos_light"], True)
+        raycast.cast(
+            cam.origin,
+            cam.rotation,
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy,
+            caps,
+            boxes,
+            cam.projector_origin,
+            t_buf,
+            b["prim"],
+            b["frac"],
+            b["cos_view"],
+            b["cos_light"],
+            True,
+        )
         dirty = b["dirty"]
         dirty.fill(False)
-        rects = raycast.affected_rects(cam.origin, cam.rotation, k.fx, k.fy, k.cx, k.cy, cam.projector_origin,
-                                       caps, boxes, self._table_rect, min(0.0, self.table.floor_z_m), w, h)
+        rects = raycast.affected_rects(
+            cam.origin,
+            cam.rotation,
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy,
+            cam.projector_origin,
+            caps,
+            boxes,
+            self._table_rect,
+            min(0.0, self.table.floor_z_m),
+            w,
+            h,
+        )
         lo, hi = b["lo"], b["hi"]
         raycast.mark(rects, 3, dirty, lo, hi)
         t1 = time.perf_counter()
@@ -320,38 +421,124 @@ class Renderer:
             proj_t = b["proj_t"]
             proj_t.fill(np.inf)
             pcx, pcy = self._proj_center
-            raycast.cast(cam.projector_origin, cam.rotation, k.fx, k.fy, pcx, pcy, caps, boxes,
-                         cam.projector_origin, proj_t, b["proj_prim"], b["proj_f"], b["proj_f"], b["proj_f"], False)
-            raycast.shadow(cam.origin, cam.rays, t_buf, cam.projector_origin, cam.rotation, k.fx, k.fy, pcx, pcy,
-                           proj_t, s.shadow_bias_m, dirty, lo, hi, shadowed)
+            raycast.cast(
+                cam.projector_origin,
+                cam.rotation,
+                k.fx,
+                k.fy,
+                pcx,
+                pcy,
+                caps,
+                boxes,
+                cam.projector_origin,
+                proj_t,
+                b["proj_prim"],
+                b["proj_f"],
+                b["proj_f"],
+                b["proj_f"],
+                False,
+            )
+            raycast.shadow(
+                cam.origin,
+                cam.rays,
+                t_buf,
+                cam.projector_origin,
+                cam.rotation,
+                k.fx,
+                k.fy,
+                pcx,
+                pcy,
+                proj_t,
+                s.shadow_bias_m,
+                dirty,
+                lo,
+                hi,
+                shadowed,
+            )
         t2 = time.perf_counter()
         variant = self._variants[int(self._rng.integers(len(self._variants)))]
         depth, points, gray = variant.depth.copy(), variant.points.copy(), variant.gray.copy()
         kind, arclength = self._bg_kind.copy(), np.full((h, w), np.nan, dtype=np.float32)
-        self._run_sensor(dirty, lo, hi, t_buf, b["prim"], shadowed, prims, variant.offset, depth, points, kind,
-                         arclength)
+        self._run_sensor(
+            dirty, lo, hi, t_buf, b["prim"], shadowed, prims, variant.offset, depth, points, kind, arclength
+        )
         _blur_to_u8(dirty, lo, hi, b["gray_f"], gray, s.blur)
         t3 = time.perf_counter()
-        timing = {"raycast": (t1 - t0) * 1e3, "shadow": (t2 - t1) * 1e3, "sensor": (t3 - t2) * 1e3,
-                  "total": (t3 - t0) * 1e3}
+        timing = {
+            "raycast": (t1 - t0) * 1e3,
+            "shadow": (t2 - t1) * 1e3,
+            "sensor": (t3 - t2) * 1e3,
+            "total": (t3 - t0) * 1e3,
+        }
         return Capture(depth, gray, points, kind, arclength, t_buf, cam, timing)
 
-    def _run_sensor(self, dirty: np.ndarray, lo: np.ndarray, hi: np.ndarray, t_buf: np.ndarray, prim: np.ndarray,
-                    shadowed: np.ndarray, prims: Primitives, offset: tuple[int, int], depth: np.ndarray,
-                    points: np.ndarray, kind: np.ndarray, arclength: np.ndarray) -> None:
+    def _run_sensor(
+        self,
+        dirty: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        t_buf: np.ndarray,
+        prim: np.ndarray,
+        shadowed: np.ndarray,
+        prims: Primitives,
+        offset: tuple[int, int],
+        depth: np.ndarray,
+        points: np.ndarray,
+        kind: np.ndarray,
+        arclength: np.ndarray,
+    ) -> None:
         cam, s, b = self.camera, self.sensor, self._scratch
-        _sensor(dirty, lo, hi, cam.origin, cam.rays, t_buf, prim, b["frac"], b["cos_view"], b["cos_light"], shadowed,
-                prims.albedo.astype(np.float32), prims.kind, prims.s0.astype(np.float32),
-                prims.s1.astype(np.float32), self._bg_albedo, self._bg_kind, self._bg_cos_view, self._bg_cos_light,
-                self._noise, self._noise2, offset[1], offset[0], s.depth_noise_m, s.depth_noise_range_m,
-                s.depth_step_m, s.min_cos_incidence, cam.cfg.min_range_m, cam.cfg.max_range_m, s.ambient, s.diffuse,
-                s.intensity_noise, depth, points, b["gray_f"], kind, arclength)
+        _sensor(
+            dirty,
+            lo,
+            hi,
+            cam.origin,
+            cam.rays,
+            t_buf,
+            prim,
+            b["frac"],
+            b["cos_view"],
+            b["cos_light"],
+            shadowed,
+            prims.albedo.astype(np.float32),
+            prims.kind,
+            prims.s0.astype(np.float32),
+            prims.s1.astype(np.float32),
+            self._bg_albedo,
+            self._bg_kind,
+            self._bg_cos_view,
+            self._bg_cos_light,
+            self._noise,
+            self._noise2,
+            offset[1],
+            offset[0],
+            s.depth_noise_m,
+            s.depth_noise_range_m,
+            s.depth_step_m,
+            s.min_cos_incidence,
+            cam.cfg.min_range_m,
+            cam.cfg.max_range_m,
+            s.ambient,
+            s.diffuse,
+            s.intensity_noise,
+            depth,
+            points,
+            b["gray_f"],
+            kind,
+            arclength,
+        )
 
     def _make_variants(self, n: int) -> list[_Background]:
         """A few noisy frames of the empty table; each frame starts from one and redraws only what changed."""
         h, w = self.camera.shape
-        empty = Primitives(np.zeros((0, raycast.CAPSULE_WIDTH)), np.zeros((0, raycast.BOX_WIDTH)),
-                           np.zeros(0, np.uint8), np.zeros(0), np.zeros(0), np.zeros(0))
+        empty = Primitives(
+            np.zeros((0, raycast.CAPSULE_WIDTH)),
+            np.zeros((0, raycast.BOX_WIDTH)),
+            np.zeros(0, np.uint8),
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros(0),
+        )
         everywhere = np.ones((h, w), dtype=np.bool_)
         lo, hi = np.zeros(h, np.int64), np.full(h, w - 1, np.int64)
         out = []
@@ -360,8 +547,20 @@ class Renderer:
             depth = np.zeros((h, w), np.float32)
             points = np.zeros((h, w, 3), np.float32)
             gray = np.zeros((h, w), np.uint8)
-            self._run_sensor(everywhere, lo, hi, self._bg_t, self._bg_prim, np.zeros((h, w), np.bool_), empty,
-                             (oy, ox), depth, points, np.empty((h, w), np.uint8), np.empty((h, w), np.float32))
+            self._run_sensor(
+                everywhere,
+                lo,
+                hi,
+                self._bg_t,
+                self._bg_prim,
+                np.zeros((h, w), np.bool_),
+                empty,
+                (oy, ox),
+                depth,
+                points,
+                np.empty((h, w), np.uint8),
+                np.empty((h, w), np.float32),
+            )
             _blur_to_u8(everywhere, lo, hi, self._scratch["gray_f"], gray, self.sensor.blur)
             if self.sensor.blur:  # the frame border, which the 3 x 3 blur skips
                 g = np.clip(self._scratch["gray_f"] + 0.5, 0, 255).astype(np.uint8)

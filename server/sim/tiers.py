@@ -118,8 +118,15 @@ def _lead(exit_pt: np.ndarray, direction: np.ndarray, length: float, r: float) -
     return np.linspace(exit_pt, end, 12)
 
 
-def _tail(exit_pt: np.ndarray, out_dir: np.ndarray, length: float, drop: np.ndarray, cfg: TierConfig, r: float,
-          rng: np.random.Generator) -> np.ndarray:
+def _tail(
+    exit_pt: np.ndarray,
+    out_dir: np.ndarray,
+    length: float,
+    drop: np.ndarray,
+    cfg: TierConfig,
+    r: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Cable from a knot exit to its endpoint: a lead, slack coiled flat on the table, then the end held up as high
     as it goes (at most ``max_lift_m``), about to be dropped."""
     lead_len = min(0.04, 0.5 * length)
@@ -148,8 +155,13 @@ def _tail(exit_pt: np.ndarray, out_dir: np.ndarray, length: float, drop: np.ndar
 
 
 def _clip_to(ws_x: tuple[float, float], ws_y: tuple[float, float], p: np.ndarray, margin: float) -> np.ndarray:
-    return np.array([np.clip(p[0], ws_x[0] + margin, ws_x[1] - margin),
-                     np.clip(p[1], ws_y[0] + margin, ws_y[1] - margin), p[2] if len(p) > 2 else 0.0])
+    return np.array(
+        [
+            np.clip(p[0], ws_x[0] + margin, ws_x[1] - margin),
+            np.clip(p[1], ws_y[0] + margin, ws_y[1] - margin),
+            p[2] if len(p) > 2 else 0.0,
+        ]
+    )
 
 
 def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.Generator) -> np.ndarray:
@@ -210,8 +222,9 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
     parts: list[np.ndarray] = []
     first = cores[0]
     side_out = np.array([np.sin(heading), -np.cos(heading)])  # toward -y
-    drop_a = _clip_to(cfg.drop_x_m, t.workspace_y_m,
-                      np.r_[first.points[0, :2] + 0.25 * first.exit_dir + 0.10 * side_out, r], 0.14)
+    drop_a = _clip_to(
+        cfg.drop_x_m, t.workspace_y_m, np.r_[first.points[0, :2] + 0.25 * first.exit_dir + 0.10 * side_out, r], 0.14
+    )
     tail_a = _tail(first.points[0], first.exit_dir + side_out, tail_start, drop_a, cfg, r, rng)
     parts.append(tail_a[::-1])
     for i, core in enumerate(cores):
@@ -226,8 +239,9 @@ def _layout(spec: SceneSpec, wcfg: WorldConfig, cfg: TierConfig, rng: np.random.
             mid = curves.path_of_length(lead_a[-1], lead_b[-1], span, r, rng, side=core.exit_dir)
             parts.append(curves.concat(lead_a, mid, lead_b[::-1]))
     last = cores[-1]
-    drop_b = _clip_to(cfg.drop_x_m, t.workspace_y_m,
-                      np.r_[last.points[-1, :2] + 0.25 * last.exit_dir - 0.10 * side_out, r], 0.14)
+    drop_b = _clip_to(
+        cfg.drop_x_m, t.workspace_y_m, np.r_[last.points[-1, :2] + 0.25 * last.exit_dir - 0.10 * side_out, r], 0.14
+    )
     parts.append(_tail(last.points[-1], last.exit_dir - side_out, tail_end, drop_b, cfg, r, rng))
     return curves.concat(*parts)
 
@@ -264,8 +278,10 @@ def _expected_types(spec: SceneSpec) -> list[str]:
 def _in_workspace(points: np.ndarray, wcfg: WorldConfig) -> bool:
     t = wcfg.table
     return bool(
-        (points[:, 0] >= t.workspace_x_m[0]).all() and (points[:, 0] <= t.workspace_x_m[1]).all()
-        and (points[:, 1] >= t.workspace_y_m[0]).all() and (points[:, 1] <= t.workspace_y_m[1]).all()
+        (points[:, 0] >= t.workspace_x_m[0]).all()
+        and (points[:, 0] <= t.workspace_x_m[1]).all()
+        and (points[:, 1] >= t.workspace_y_m[0]).all()
+        and (points[:, 1] <= t.workspace_y_m[1]).all()
         and (points[:, 2] > -0.005).all()
     )
 
@@ -283,10 +299,19 @@ def settle(world: World, cfg: TierConfig) -> float:
     return world.time - t0
 
 
-def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | None = None,
-             position: str | None = None, separation: str | None = None, world_cfg: WorldConfig | None = None,
-             cfg: TierConfig | None = None, world: World | None = None,
-             progress: Callable[[int, int, str], None] | None = None) -> StartState:
+def generate(
+    tier: int,
+    seed: int,
+    *,
+    knot: str | None = None,
+    tightness: str | None = None,
+    position: str | None = None,
+    separation: str | None = None,
+    world_cfg: WorldConfig | None = None,
+    cfg: TierConfig | None = None,
+    world: World | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> StartState:
     """Build and settle a start state for (tier, seed); raises StartStateError if none is found.
 
     ``progress(attempt, max_attempts, note)`` is told about every attempt, so long generation shows progress.
@@ -303,8 +328,11 @@ def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | 
     problems: list[str] = []
     for attempt in range(1, cfg.max_attempts + 1):
         if progress is not None:
-            progress(attempt, cfg.max_attempts,
-                     f"retrying: {problems[-1]}" if problems else "laying out and dropping the cable")
+            progress(
+                attempt,
+                cfg.max_attempts,
+                f"retrying: {problems[-1]}" if problems else "laying out and dropping the cable",
+            )
         rng = np.random.default_rng([seed, tier, attempt])
         try:
             dense = _layout(spec, wcfg, cfg, rng)
@@ -329,15 +357,18 @@ def generate(tier: int, seed: int, *, knot: str | None = None, tightness: str | 
         final = world.cable_points()
         if not _in_workspace(final, wcfg):
             lo, hi = final.min(axis=0), final.max(axis=0)
-            problems.append(f"cable left the workspace (x {lo[0]:.2f}..{hi[0]:.2f}, y {lo[1]:.2f}..{hi[1]:.2f}, "
-                            f"z min {lo[2]:.3f})")
+            problems.append(
+                f"cable left the workspace (x {lo[0]:.2f}..{hi[0]:.2f}, y {lo[1]:.2f}..{hi[1]:.2f}, z min {lo[2]:.3f})"
+            )
             continue
         topo = topology.analyze(final)
         got = sorted(t for _, _, t in topo.intervals)
         if got != expected:
             problems.append(f"settled topology {topo.knot_type} with {topo.n_knots} knots, wanted {expected}")
             continue
-        return StartState(spec, world, final, topo, attempt, sim, time.perf_counter() - t_wall, world.save_state(),
-                          problems)
-    raise StartStateError(f"tier {tier} seed {seed}: no valid start state in {cfg.max_attempts} attempts "
-                          f"({'; '.join(problems)})")
+        return StartState(
+            spec, world, final, topo, attempt, sim, time.perf_counter() - t_wall, world.save_state(), problems
+        )
+    raise StartStateError(
+        f"tier {tier} seed {seed}: no valid start state in {cfg.max_attempts} attempts ({'; '.join(problems)})"
+    )

@@ -321,8 +321,9 @@ def close_pulled_apart(points: np.ndarray, jitter: np.ndarray, scale: float) -> 
     return np.vstack([points, np.array(arc)])
 
 
-def closure_invariants(points: np.ndarray, jitter: np.ndarray, scale: float = 100.0,
-                       view: np.ndarray = _VIEW) -> Invariants:
+def closure_invariants(
+    points: np.ndarray, jitter: np.ndarray, scale: float = 100.0, view: np.ndarray = _VIEW
+) -> Invariants:
     """Invariants of the open curve closed by pulling its ends apart, viewed from ``view``."""
     return invariants(gauss_code(close_pulled_apart(points, jitter, scale), view))
 
@@ -343,8 +344,9 @@ def planar_crossings(xy: np.ndarray, height: np.ndarray) -> list[tuple[float, fl
 
     Positions are fractional vertex indices with a < b; ``height`` says which strand is nearer the viewer.
     """
-    pa, pb, over, _ = _crossings(np.ascontiguousarray(xy, dtype=np.float64),
-                                 np.ascontiguousarray(height, dtype=np.float64), False)
+    pa, pb, over, _ = _crossings(
+        np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(height, dtype=np.float64), False
+    )
     return [(float(a), float(b), bool(o)) for a, b, o in zip(pa, pb, over, strict=True)]
 
 
@@ -395,8 +397,9 @@ def _all_known(name: str) -> bool:
     return all(f in _PRIME for f in _factors(name))
 
 
-def _completes(p: np.ndarray, start: int, b: int, remaining: str, cfg: TopologyConfig,
-               strict: bool = True) -> str | None:
+def _completes(
+    p: np.ndarray, start: int, b: int, remaining: str, cfg: TopologyConfig, strict: bool = True
+) -> str | None:
     """The knot that p[start..b] completes, if it is a prime factor of ``remaining`` and the rest of the cable
     holds exactly the other factors (or, not ``strict``, any knot at all); None otherwise."""
     t = _type(p, start, b, cfg)
@@ -409,8 +412,9 @@ def _completes(p: np.ndarray, start: int, b: int, remaining: str, cfg: TopologyC
     return None
 
 
-def _next_interval_end(p: np.ndarray, start: int, remaining: str, cfg: TopologyConfig,
-                       strict: bool = True) -> tuple[int, str] | None:
+def _next_interval_end(
+    p: np.ndarray, start: int, remaining: str, cfg: TopologyConfig, strict: bool = True
+) -> tuple[int, str] | None:
     """Smallest b completing a knot from ``start``: a coarse scan, then the exact index inside the stride."""
     n = len(p)
     mn = cfg.min_interval_vertices

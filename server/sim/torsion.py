@@ -27,8 +27,9 @@ class TorsionConfig:
 class TwistFriction:
     """Per-edge spin friction from the current contacts, written into the twist joints' frictionloss."""
 
-    def __init__(self, model: mujoco.MjModel, cable: CableIndex, cfg: CableConfig,
-                 torsion: TorsionConfig | None = None) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, cable: CableIndex, cfg: CableConfig, torsion: TorsionConfig | None = None
+    ) -> None:
         self.cfg = torsion or TorsionConfig()
         self.radius = cfg.radius_m
         self.dofs = cable.twist_dof_adr
@@ -60,8 +61,9 @@ class TwistFriction:
                 np.add.at(tq, elem[on, side], spin[on])
             if self._plug_geom:
                 geoms = c.geom[:n]
-                for i in np.flatnonzero(np.isin(geoms[:, 0], list(self._plug_geom))
-                                        | np.isin(geoms[:, 1], list(self._plug_geom))):
+                for i in np.flatnonzero(
+                    np.isin(geoms[:, 0], list(self._plug_geom)) | np.isin(geoms[:, 1], list(self._plug_geom))
+                ):
                     g0, g1 = int(geoms[i, 0]), int(geoms[i, 1])
                     plug, other = (g0, g1) if g0 in self._plug_geom else (g1, g0)
                     if other in self.table_geoms and normal[i] > 0:
@@ -90,6 +92,9 @@ def edge_twist(points: np.ndarray, plastic: np.ndarray, theta: np.ndarray) -> np
     c = (t0 * t1).sum(axis=1)
     axis = np.where(s[:, None] > 1e-12, axis / np.maximum(s, 1e-12)[:, None], 0.0)
     ang = np.arctan2(s, c)[:, None]
-    moved = (m0 * np.cos(ang) + np.cross(axis, m0) * np.sin(ang)
-             + axis * (axis * m0).sum(axis=1)[:, None] * (1 - np.cos(ang)))
+    moved = (
+        m0 * np.cos(ang)
+        + np.cross(axis, m0) * np.sin(ang)
+        + axis * (axis * m0).sum(axis=1)[:, None] * (1 - np.cos(ang))
+    )
     return np.arctan2((np.cross(moved, m[1:]) * t1).sum(axis=1), (moved * m[1:]).sum(axis=1))

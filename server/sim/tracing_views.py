@@ -61,14 +61,16 @@ def _loop_layout(world: World, rng: np.random.Generator, cfg: TracingViewConfig)
     loop = loop - loop[0] + lead[-1]
     used = curves.polyline_length(lead) + curves.polyline_length(loop)
     a = loop[-1]
-    rest = curves.path_of_length(a, np.array([a[0] - 0.25, -0.3, r]), length - used, r, rng,
-                                 side=np.array([-1.0, 0.0]), max_amplitude_m=0.2)
+    rest = curves.path_of_length(
+        a, np.array([a[0] - 0.25, -0.3, r]), length - used, r, rng, side=np.array([-1.0, 0.0]), max_amplitude_m=0.2
+    )
     poly = curves.concat(lead, loop, rest)
     return resample_polyline(poly, world.cfg.cable.n_vertices), 0.9
 
 
-def _layout(kind: str, seed: int, knot: str | None, world: World, rng: np.random.Generator,
-            cfg: TracingViewConfig) -> tuple[str | None, float, int, float | None]:
+def _layout(
+    kind: str, seed: int, knot: str | None, world: World, rng: np.random.Generator, cfg: TracingViewConfig
+) -> tuple[str | None, float, int, float | None]:
     """Put the cable on the table; returns (knot kind, sliding-grasp arclength, tracing direction +1/-1, arclength
     where the knot or loop begins in the tracing direction)."""
     length = world.cfg.cable.length_m
@@ -110,8 +112,13 @@ def _arclength_at(world: World, i: int | None) -> float:
     return float(np.linalg.norm(np.diff(p[: (i or 0) + 1], axis=0), axis=1).sum())
 
 
-def build(kind: str, seed: int, knot: str | None = None, cfg: TracingViewConfig | None = None,
-          world_cfg: WorldConfig | None = None) -> TracingView:
+def build(
+    kind: str,
+    seed: int,
+    knot: str | None = None,
+    cfg: TracingViewConfig | None = None,
+    world_cfg: WorldConfig | None = None,
+) -> TracingView:
     """Build one view; ``knot`` (overhand | figure8) only for knot views (random if omitted)."""
     if kind not in VIEW_KINDS:
         raise ValueError(f"unknown view kind {kind!r}; choose from {', '.join(VIEW_KINDS)}")
@@ -130,16 +137,18 @@ def build(kind: str, seed: int, knot: str | None = None, cfg: TracingViewConfig 
     mid = (pr[:2] + pl[:2]) / 2
     h = cfg.dangle_height_m
     half = cfg.pull_gap_m / 2 * front
-    world.move({Arm.RIGHT: np.array([*(mid + half), h]), Arm.LEFT: np.array([*(mid - half), h])},
-               cfg.lift_speed_mps)
+    world.move({Arm.RIGHT: np.array([*(mid + half), h]), Arm.LEFT: np.array([*(mid - half), h])}, cfg.lift_speed_mps)
     # Tracing strokes (paper §IV-B): cage the sliding gripper, pull the cable through it by one segment with the
     # pulling gripper, pinch again; until the feature is at the cage (a knot jams there). The pulling gripper keeps
     # its grasp and backs further each stroke: re-grasping in between is the primitive's business (issue: slack).
     pull = np.array([*(mid - half), h])
     for _ in range(cfg.max_strokes):
         before = world.pinched_vertex(Arm.RIGHT)
-        ahead = (_feature_s(world, kind, direction, feature_s) - _arclength_at(world, before)) * direction \
-            if feature_s is not None else 0.0
+        ahead = (
+            (_feature_s(world, kind, direction, feature_s) - _arclength_at(world, before)) * direction
+            if feature_s is not None
+            else 0.0
+        )
         if ahead <= cfg.feature_gap_m:
             break
         world.set_grip(Arm.RIGHT, Grip.CAGE)

@@ -174,13 +174,23 @@ class World:
         buf = np.empty(size, dtype=np.float64)
         mujoco.mj_getState(self.model, self.data, buf, self.STATE_SPEC)
         targets = {
-            a: (int(self.model.eq_obj2id[h.eq_id]), self.model.eq_data[h.eq_id].copy(),
-                int(self.model.eq_obj1id[h.twist_eq_id]), self.model.eq_data[h.twist_eq_id].copy())
+            a: (
+                int(self.model.eq_obj2id[h.eq_id]),
+                self.model.eq_data[h.eq_id].copy(),
+                int(self.model.eq_obj1id[h.twist_eq_id]),
+                self.model.eq_data[h.twist_eq_id].copy(),
+            )
             for a, h in self.grippers.items()
         }
-        return WorldState(physics=buf, grips=dict(self.grips), pinch_targets=targets, steps=self._steps,
-                          fast=self._fast, rings=dict(self._rings),
-                          twist_friction=self.model.dof_frictionloss[self.cable.twist_dof_adr].copy())
+        return WorldState(
+            physics=buf,
+            grips=dict(self.grips),
+            pinch_targets=targets,
+            steps=self._steps,
+            fast=self._fast,
+            rings=dict(self._rings),
+            twist_friction=self.model.dof_frictionloss[self.cable.twist_dof_adr].copy(),
+        )
 
     def restore_state(self, state: WorldState) -> None:
         for arm, (body, eq_data, joint, twist_data) in state.pinch_targets.items():
@@ -341,8 +351,16 @@ class World:
             d.eq_active[h.twist_eq_id] = 0
         self.grips[arm] = grip
 
-    def grasp(self, arm: Arm, grip: Grip, *, s: float | None = None, point: np.ndarray | None = None,
-              speed_mps: float = 0.3, approach_m: float = 0.05) -> MotionResult:
+    def grasp(
+        self,
+        arm: Arm,
+        grip: Grip,
+        *,
+        s: float | None = None,
+        point: np.ndarray | None = None,
+        speed_mps: float = 0.3,
+        approach_m: float = 0.05,
+    ) -> MotionResult:
         """Move a gripper onto the cable and close it: at arclength fraction ``s`` or nearest ``point``.
 
         The gripper comes down from ``approach_m`` above, jaws aligned with the cable (passage axis along the
@@ -359,8 +377,12 @@ class World:
         r1 = self.move({arm: above}, speed_mps)
         r2 = self.move({arm: np.array([*target, yaw])}, min(speed_mps, 0.15))
         self.set_grip(arm, grip)
-        return MotionResult(True, False, r1.duration_s + r2.duration_s,
-                            peak_force_n={a: max(r1.peak_force_n[a], r2.peak_force_n[a]) for a in Arm})
+        return MotionResult(
+            True,
+            False,
+            r1.duration_s + r2.duration_s,
+            peak_force_n={a: max(r1.peak_force_n[a], r2.peak_force_n[a]) for a in Arm},
+        )
 
     def _couple_twist(self, arm: Arm, i: int) -> None:
         """Hold the twist of the pinched edge; tie it to the wrist angle while that edge is near vertical, where

@@ -57,14 +57,33 @@ class LiveServer:
             return {"Authorization": f"Bearer {t.json()['token']}"}
 
 
-def start(data_dir: Path, *, database_url: str | None = None, workers: int = 2, env: dict | None = None,
-          timeout_s: float = 90.0, cwd: Path | None = None) -> LiveServer:
+def start(
+    data_dir: Path,
+    *,
+    database_url: str | None = None,
+    workers: int = 2,
+    env: dict | None = None,
+    timeout_s: float = 90.0,
+    cwd: Path | None = None,
+) -> LiveServer:
     """Start ``sgtm serve`` on a free loopback port and wait until its health check answers."""
     port = free_port()
     data_dir.mkdir(parents=True, exist_ok=True)
     log = data_dir / f"serve-{port}.log"
-    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--data-dir", str(data_dir),
-           "--workers", str(workers), "--log-level", "warning"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "server.cli",
+        "serve",
+        "--port",
+        str(port),
+        "--data-dir",
+        str(data_dir),
+        "--workers",
+        str(workers),
+        "--log-level",
+        "warning",
+    ]
     if database_url:
         cmd += ["--database-url", database_url]
     full_env = {**os.environ, "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD, "SGTM_HEARTBEAT_S": "1", **(env or {})}

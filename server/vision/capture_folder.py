@@ -26,8 +26,7 @@ def _npy(path: Path, ndim: int, what: str) -> np.ndarray:
     except Exception as e:  # numpy raises several types for corrupt files
         raise CaptureFolderError(f"{path}: unreadable .npy ({e.__class__.__name__})") from e
     if arr.ndim != ndim or arr.dtype.kind != "f":
-        raise CaptureFolderError(f"{path}: expected a float array with {ndim} dimensions, got {arr.dtype} "
-                                 f"{arr.shape}")
+        raise CaptureFolderError(f"{path}: expected a float array with {ndim} dimensions, got {arr.dtype} {arr.shape}")
     return arr
 
 
@@ -64,8 +63,10 @@ def load_frame(folder: Path) -> Frame:
         raise CaptureFolderError(f"{folder / 'camera.json'}: missing or bad field ({e})") from e
     shape = gray.shape
     if depth.shape != shape or points.shape != (*shape, 3) or (camera.height, camera.width) != shape:
-        raise CaptureFolderError(f"{folder}: frame shapes disagree (gray {shape}, depth {depth.shape}, points "
-                                 f"{points.shape}, camera {camera.height} x {camera.width})")
+        raise CaptureFolderError(
+            f"{folder}: frame shapes disagree (gray {shape}, depth {depth.shape}, points "
+            f"{points.shape}, camera {camera.height} x {camera.width})"
+        )
     return Frame(depth.astype(np.float32), gray, points.astype(np.float32), camera)
 
 

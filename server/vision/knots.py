@@ -90,8 +90,9 @@ def crossings(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig 
         return []
     # A crossing can show as two junction clusters and a stacked blob a few pixels apart: one crossing each.
     pts = np.array([c.px for c in found])
-    return [Crossing(pts[g].mean(axis=0), max(found[i].step_m for i in g))
-            for g in _clusters(pts, cfg.crossing_merge_px)]
+    return [
+        Crossing(pts[g].mean(axis=0), max(found[i].step_m for i in g)) for g in _clusters(pts, cfg.crossing_merge_px)
+    ]
 
 
 def _junction_crossings(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig) -> list[Crossing]:
@@ -159,7 +160,7 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig = K
             continue
         box = (float(max(0, u0)), float(max(0, v0)), float(min(w - 1, u1)), float(min(h - 1, v1)))
         cls = Knot.FIGURE8 if len(group) >= cfg.figure8_crossings else Knot.OVERHAND
-        pulls = _pull_points(allpix[len(group):], centres[group], cfg)
+        pulls = _pull_points(allpix[len(group) :], centres[group], cfg)
         if pulls is None:
             c = centres[group].mean(axis=0)
             pulls = ((float(c[0]) - 5, float(c[1])), (float(c[0]) + 5, float(c[1])))

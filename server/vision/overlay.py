@@ -29,15 +29,15 @@ def _label(img: np.ndarray, text: str, org: tuple[int, int], colour: tuple[int, 
     cv2.putText(img, text, (x + 1, y - 1), cv2.FONT_HERSHEY_SIMPLEX, 0.5, TEXT, 1, cv2.LINE_AA)
 
 
-def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[str, Any] | None = None
-         ) -> np.ndarray:
+def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[str, Any] | None = None) -> np.ndarray:
     """BGR image of ``gray`` with a ``perceived`` event's detections and a ``stop_checked`` event's decision."""
     img = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) if gray.ndim == 2 else gray.copy()
     if perceived:
         for tr in perceived.get("traces", []):
             if len(tr.get("path", [])) >= 2:
-                cv2.polylines(img, [np.round(np.asarray(tr["path"], dtype=float)).astype(np.int32)], False, TRACE,
-                              2, cv2.LINE_AA)
+                cv2.polylines(
+                    img, [np.round(np.asarray(tr["path"], dtype=float)).astype(np.int32)], False, TRACE, 2, cv2.LINE_AA
+                )
             if tr.get("stop_px") and tr.get("grasp_px"):
                 cv2.circle(img, _pt(tr["stop_px"]), 6, TRACE, 2, cv2.LINE_AA)
                 cv2.drawMarker(img, _pt(tr["grasp_px"]), TRACE, cv2.MARKER_CROSS, 12, 2)
@@ -51,8 +51,16 @@ def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[s
             _label(img, f"{k.get('class', 'knot')} {float(k.get('score', 0)):.2f}", (u0, v0 - 2), KNOT)
             for i, p in enumerate(k.get("pull_points", [])[:2]):
                 cv2.circle(img, _pt(p), 7, PULL, -1, cv2.LINE_AA)
-                cv2.putText(img, str(i + 1), (_pt(p)[0] - 4, _pt(p)[1] + 5), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                            (0, 0, 0), 1, cv2.LINE_AA)
+                cv2.putText(
+                    img,
+                    str(i + 1),
+                    (_pt(p)[0] - 4, _pt(p)[1] + 5),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.45,
+                    (0, 0, 0),
+                    1,
+                    cv2.LINE_AA,
+                )
             if len(k.get("pull_points", [])) >= 2:
                 cv2.line(img, _pt(k["pull_points"][0]), _pt(k["pull_points"][1]), PULL, 1, cv2.LINE_AA)
         for e in perceived.get("endpoints", []):
@@ -66,6 +74,11 @@ def draw(gray: np.ndarray, perceived: dict[str, Any] | None = None, stop: dict[s
             hull = cv2.convexHull(np.round(corners).astype(np.int32))
             colour = KNOT if res.get("decision") == "knot" else CROP
             cv2.polylines(img, [hull], True, colour, 2, cv2.LINE_AA)
-        _label(img, f"stop condition: {res.get('decision', '?')} ({res.get('n_points', 0)} pts, "
-                    f"{float(stop.get('remaining_m', 0)):.2f} m left)", (8, 22), (90, 90, 90))
+        _label(
+            img,
+            f"stop condition: {res.get('decision', '?')} ({res.get('n_points', 0)} pts, "
+            f"{float(stop.get('remaining_m', 0)):.2f} m left)",
+            (8, 22),
+            (90, 90, 90),
+        )
     return img

@@ -42,8 +42,12 @@ class KnotDetection:
     pull_points: tuple[tuple[float, float], tuple[float, float]]
 
     def to_dict(self) -> dict:
-        return {"box": [round(float(x), 2) for x in self.box], "class": self.cls,
-                "score": round(float(self.score), 4), "pull_points": [_px(p) for p in self.pull_points]}
+        return {
+            "box": [round(float(x), 2) for x in self.box],
+            "class": self.cls,
+            "score": round(float(self.score), 4),
+            "pull_points": [_px(p) for p in self.pull_points],
+        }
 
     @property
     def center(self) -> np.ndarray:
@@ -57,19 +61,33 @@ class Percept:
     timing_ms: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return {"endpoints": [e.to_dict() for e in self.endpoints], "knots": [k.to_dict() for k in self.knots],
-                "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()}}
+        return {
+            "endpoints": [e.to_dict() for e in self.endpoints],
+            "knots": [k.to_dict() for k in self.knots],
+            "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> Percept:
         """Parse the perceive schema (and ``labels.json``, which extends it); raises ValueError on bad input."""
         try:
-            eps = [Keypoint((float(e["px"][0]), float(e["px"][1])), float(e.get("score", 1.0)),
-                            tuple(e["point"]) if e.get("point") is not None else None)
-                   for e in d["endpoints"]]
-            knots = [KnotDetection(tuple(float(x) for x in k["box"]), str(k["class"]), float(k.get("score", 1.0)),
-                                   tuple((float(p[0]), float(p[1])) for p in k["pull_points"]))
-                     for k in d["knots"]]
+            eps = [
+                Keypoint(
+                    (float(e["px"][0]), float(e["px"][1])),
+                    float(e.get("score", 1.0)),
+                    tuple(e["point"]) if e.get("point") is not None else None,
+                )
+                for e in d["endpoints"]
+            ]
+            knots = [
+                KnotDetection(
+                    tuple(float(x) for x in k["box"]),
+                    str(k["class"]),
+                    float(k.get("score", 1.0)),
+                    tuple((float(p[0]), float(p[1])) for p in k["pull_points"]),
+                )
+                for k in d["knots"]
+            ]
         except (KeyError, TypeError, IndexError, ValueError) as e:
             raise ValueError(f"not in the perception schema ({e.__class__.__name__}: {e})") from e
         return cls(eps, knots, dict(d.get("timing_ms", {})))
@@ -93,9 +111,14 @@ class StopResult:
     endpoint_distance_m: float | None = None  # to the nearest endpoint inside the cube, if one was
 
     def to_dict(self) -> dict:
-        return {"decision": self.decision.value, "n_points": self.n_points, "components": list(self.components),
-                "knot_points_needed": self.knot_points_needed, "dense_points_needed": self.dense_points_needed,
-                "endpoint_distance_m": self.endpoint_distance_m}
+        return {
+            "decision": self.decision.value,
+            "n_points": self.n_points,
+            "components": list(self.components),
+            "knot_points_needed": self.knot_points_needed,
+            "dense_points_needed": self.dense_points_needed,
+            "endpoint_distance_m": self.endpoint_distance_m,
+        }
 
 
 class TraceEnd(enum.StrEnum):
@@ -114,6 +137,11 @@ class TraceResult:
     direction: tuple[float, float]  # unit slide direction in the image at the grasp, toward the stop
 
     def to_dict(self) -> dict:
-        return {"end": self.end.value, "stop_px": _px(self.stop_px), "grasp_px": _px(self.grasp_px),
-                "direction": [round(float(x), 4) for x in self.direction], "path_px": len(self.path),
-                "path": [_px(q) for q in self.path[:: max(1, -(-len(self.path) // TRACE_PATH_POINTS))]]}
+        return {
+            "end": self.end.value,
+            "stop_px": _px(self.stop_px),
+            "grasp_px": _px(self.grasp_px),
+            "direction": [round(float(x), 4) for x in self.direction],
+            "path_px": len(self.path),
+            "path": [_px(q) for q in self.path[:: max(1, -(-len(self.path) // TRACE_PATH_POINTS))]],
+        }

@@ -39,8 +39,9 @@ class Counts:
         return r
 
 
-def match_endpoints(pred: Sequence[Keypoint], truth: Sequence[Keypoint], radius_px: float = 10.0
-                    ) -> tuple[int, int, int]:
+def match_endpoints(
+    pred: Sequence[Keypoint], truth: Sequence[Keypoint], radius_px: float = 10.0
+) -> tuple[int, int, int]:
     """Greedy one-to-one matching, nearest pairs first; a match lies within ``radius_px``."""
     if not pred or not truth:
         return 0, len(pred), len(truth)
@@ -59,13 +60,13 @@ def iou(a: Sequence[float], b: Sequence[float]) -> float:
     return inter / union if union > 0 else 0.0
 
 
-def match_knots(pred: Sequence[KnotDetection], truth: Sequence[KnotDetection], min_iou: float = 0.5,
-                with_class: bool = False) -> tuple[int, int, int]:
+def match_knots(
+    pred: Sequence[KnotDetection], truth: Sequence[KnotDetection], min_iou: float = 0.5, with_class: bool = False
+) -> tuple[int, int, int]:
     """Greedy one-to-one matching, best overlap first; a match needs IoU >= ``min_iou`` (and the class)."""
     if not pred or not truth:
         return 0, len(pred), len(truth)
-    m = np.array([[iou(p.box, t.box) if (not with_class or p.cls == t.cls) else 0.0 for t in truth]
-                  for p in pred])
+    m = np.array([[iou(p.box, t.box) if (not with_class or p.cls == t.cls) else 0.0 for t in truth] for p in pred])
     return _greedy(m, lambda x: x >= min_iou, ascending=False)
 
 

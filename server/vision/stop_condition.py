@@ -75,8 +75,9 @@ def _frame_axes(front: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return f, np.array([-f[1], f[0], 0.0])
 
 
-def crop_corners(gripper: np.ndarray, front: np.ndarray, cfg: StopConditionConfig = StopConditionConfig()
-                 ) -> np.ndarray:
+def crop_corners(
+    gripper: np.ndarray, front: np.ndarray, cfg: StopConditionConfig = StopConditionConfig()
+) -> np.ndarray:
     """The 8 corners (base frame, m) of the box ``evaluate`` counts points in: for drawing and the 3-D view."""
     f, lateral = _frame_axes(front)
     g = np.asarray(gripper, dtype=np.float64)
@@ -86,8 +87,14 @@ def crop_corners(gripper: np.ndarray, front: np.ndarray, cfg: StopConditionConfi
     return np.array([g + x * f + y * lateral + np.array([0.0, 0.0, z]) for x in xs for y in ys for z in zs])
 
 
-def evaluate(frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: float,
-             endpoints: Sequence[Keypoint], cfg: StopConditionConfig = StopConditionConfig()) -> StopResult:
+def evaluate(
+    frame: Frame,
+    gripper: np.ndarray,
+    front: np.ndarray,
+    remaining_m: float,
+    endpoints: Sequence[Keypoint],
+    cfg: StopConditionConfig = StopConditionConfig(),
+) -> StopResult:
     """Classify the cable ahead of the sliding gripper at ``gripper`` (base frame), sliding along ``front``."""
     g = np.asarray(gripper, dtype=np.float64)
     z_range = max(frame.camera.depth_of(g), 1e-3)
@@ -112,8 +119,14 @@ def evaluate(frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: 
     f, lateral = _frame_axes(front)
     rel = frame.points.astype(np.float64) - g
     x, y, z = rel @ f, rel @ lateral, rel[..., 2]
-    in_crop = (frame.valid & (x >= cfg.crop_front_offset_m) & (x <= cfg.crop_front_offset_m + cfg.crop_length_m)
-               & (np.abs(y) <= cfg.crop_width_m / 2) & (z <= 0.0) & (z >= -cfg.crop_depth_m))
+    in_crop = (
+        frame.valid
+        & (x >= cfg.crop_front_offset_m)
+        & (x <= cfg.crop_front_offset_m + cfg.crop_length_m)
+        & (np.abs(y) <= cfg.crop_width_m / 2)
+        & (z <= 0.0)
+        & (z >= -cfg.crop_depth_m)
+    )
     n_points = int(np.count_nonzero(in_crop))
     components: list[int] = []
     if n_points:
@@ -128,5 +141,6 @@ def evaluate(frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: 
             components.append(int(np.count_nonzero(stats[1:, cv2.CC_STAT_AREA] >= min_px)))
     multi = any(c > 1 for c in components)
     knot = (multi and n_points >= knot_needed) or n_points >= dense_needed
-    return StopResult(StopDecision.KNOT if knot else StopDecision.STRAIGHT, n_points, tuple(components),
-                      knot_needed, dense_needed)
+    return StopResult(
+        StopDecision.KNOT if knot else StopDecision.STRAIGHT, n_points, tuple(components), knot_needed, dense_needed
+    )

@@ -54,8 +54,9 @@ def _at_arclength(path: np.ndarray, s: np.ndarray, target: float) -> np.ndarray:
     return path[k]
 
 
-def trace(mask: np.ndarray, endpoint_px: tuple[float, float],
-          cfg: VisualTracingConfig = VisualTracingConfig()) -> TraceResult:
+def trace(
+    mask: np.ndarray, endpoint_px: tuple[float, float], cfg: VisualTracingConfig = VisualTracingConfig()
+) -> TraceResult:
     """Trace the cable mask from ``endpoint_px`` (u, v); raises ValueError if no cable is near the endpoint."""
     start = _snap(mask, endpoint_px, cfg.snap_radius_px)
     if start is None:
@@ -101,5 +102,10 @@ def trace(mask: np.ndarray, endpoint_px: tuple[float, float],
     if np.linalg.norm(d) < 1e-9 and len(path) > 1:
         d = path[-1] - path[0]
     d = d / (np.linalg.norm(d) + 1e-12)
-    return TraceResult(path, end, (float(centroid[1]), float(centroid[0])), (float(grasp[0]), float(grasp[1])),
-                       (float(d[0]), float(d[1])))
+    return TraceResult(
+        path,
+        end,
+        (float(centroid[1]), float(centroid[0])),
+        (float(grasp[0]), float(grasp[1])),
+        (float(d[0]), float(d[1])),
+    )

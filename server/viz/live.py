@@ -44,13 +44,15 @@ class LiveScene:
         self.server.initial_camera.look_at = (0.45, 0.0, 0.0)
         self._recording = self.server.get_scene_serializer()
         self._last_t: float | None = None
-        self._show_cable = self.server.gui.add_checkbox("Ground-truth cable", True,
-                                                        hint="the simulator's cable polyline")
+        self._show_cable = self.server.gui.add_checkbox(
+            "Ground-truth cable", True, hint="the simulator's cable polyline"
+        )
         self._show_cable.on_update(lambda _e: self._set_cable_visible(self._show_cable.value))
         self._cable = None
         self._det_nodes: list = []
-        self.server.scene.add_grid("/table", width=1.2, height=1.2, cell_size=0.1, section_size=0.5,
-                                   position=(0.45, 0.0, 0.0))
+        self.server.scene.add_grid(
+            "/table", width=1.2, height=1.2, cell_size=0.1, section_size=0.5, position=(0.45, 0.0, 0.0)
+        )
         self.server.scene.add_frame("/base", axes_length=0.1, axes_radius=0.004)
         self.updates = self.dropped = 0
         self._last: dict[str, object] = {}  # what was last drawn per node group: unchanged ones are not re-sent
@@ -119,13 +121,22 @@ class LiveScene:
         with self.server.atomic():
             if "cloud" in up:
                 pts, colours = up["cloud"]
-                scene.add_point_cloud("/camera/cloud", np.asarray(pts), np.asarray(colours),
-                                      point_size=self.cfg.point_size_m, point_shape="square")
+                scene.add_point_cloud(
+                    "/camera/cloud",
+                    np.asarray(pts),
+                    np.asarray(colours),
+                    point_size=self.cfg.point_size_m,
+                    point_shape="square",
+                )
             if "cable" in up and len(up["cable"]) >= 2 and self._changed("cable", np.asarray(up["cable"])):
                 cable = np.asarray(up["cable"], dtype=np.float32)
                 self._cable = scene.add_line_segments(
-                    "/truth/cable", np.stack([cable[:-1], cable[1:]], axis=1), (30, 90, 230),
-                    thickness=self.cfg.cable_thickness_m, visible=self._show_cable.value)
+                    "/truth/cable",
+                    np.stack([cable[:-1], cable[1:]], axis=1),
+                    (30, 90, 230),
+                    thickness=self.cfg.cable_thickness_m,
+                    visible=self._show_cable.value,
+                )
             if "detections" in up:
                 self._detections(up["detections"])
             if "crop" in up:
@@ -133,15 +144,23 @@ class LiveScene:
             for arm, g in up.get("grippers", {}).items():
                 if not self._changed(f"gripper-{arm}", g):
                     continue
-                scene.add_frame(f"/grippers/{arm}", axes_length=0.06, axes_radius=0.004,
-                                position=tuple(g["position"]), wxyz=tuple(g["wxyz"]),
-                                origin_color=GRIP_COLOURS.get(g["grip"], (200, 200, 200)))
-                scene.add_label(f"/grippers/{arm}/mode", f"{arm}: {g['grip']}" + (" (holding)" if g["holding"]
-                                                                                 else ""),
-                                position=(0.0, 0.0, -0.05))
+                scene.add_frame(
+                    f"/grippers/{arm}",
+                    axes_length=0.06,
+                    axes_radius=0.004,
+                    position=tuple(g["position"]),
+                    wxyz=tuple(g["wxyz"]),
+                    origin_color=GRIP_COLOURS.get(g["grip"], (200, 200, 200)),
+                )
+                scene.add_label(
+                    f"/grippers/{arm}/mode",
+                    f"{arm}: {g['grip']}" + (" (holding)" if g["holding"] else ""),
+                    position=(0.0, 0.0, -0.05),
+                )
             if "primitive" in up and self._changed("primitive", up["primitive"]):
-                scene.add_label("/status", f"{up['primitive'] or 'perceiving'} — t = {t:.1f} s",
-                                position=(0.45, 0.45, 0.05))
+                scene.add_label(
+                    "/status", f"{up['primitive'] or 'perceiving'} — t = {t:.1f} s", position=(0.45, 0.45, 0.05)
+                )
 
     def _detections(self, det: dict) -> None:
         """Replace the previous perception step's nodes (absolute positions: no parent transforms to track)."""
@@ -149,21 +168,40 @@ class LiveScene:
             h.remove()
         scene, nodes = self.server.scene, []
         for i, p in enumerate(det.get("endpoints", [])):
-            nodes.append(scene.add_icosphere(f"/detections/endpoint{i}", radius=0.012, color=(60, 220, 60),
-                                             position=tuple(p)))
+            nodes.append(
+                scene.add_icosphere(f"/detections/endpoint{i}", radius=0.012, color=(60, 220, 60), position=tuple(p))
+            )
         for i, k in enumerate(det.get("knots", [])):
             c = np.asarray(k["center"], dtype=float)
-            nodes.append(scene.add_box(f"/detections/knot{i}", color=(240, 80, 40), dimensions=tuple(k["size"]),
-                                       position=tuple(c), wireframe=True))
-            nodes.append(scene.add_label(f"/detections/knot{i}_label", f"{k['class']} {k['score']:.2f}",
-                                         position=tuple(c + np.array([0.0, 0.0, k["size"][2] / 2 + 0.02]))))
+            nodes.append(
+                scene.add_box(
+                    f"/detections/knot{i}",
+                    color=(240, 80, 40),
+                    dimensions=tuple(k["size"]),
+                    position=tuple(c),
+                    wireframe=True,
+                )
+            )
+            nodes.append(
+                scene.add_label(
+                    f"/detections/knot{i}_label",
+                    f"{k['class']} {k['score']:.2f}",
+                    position=tuple(c + np.array([0.0, 0.0, k["size"][2] / 2 + 0.02])),
+                )
+            )
             for j, q in enumerate(k.get("pull_points", [])):
-                nodes.append(scene.add_icosphere(f"/detections/knot{i}_pull{j}", radius=0.008, color=(30, 160, 240),
-                                                 position=tuple(q)))
+                nodes.append(
+                    scene.add_icosphere(
+                        f"/detections/knot{i}_pull{j}", radius=0.008, color=(30, 160, 240), position=tuple(q)
+                    )
+                )
         for i, line in enumerate(det.get("traces", [])):
             pts = np.asarray(line, dtype=np.float32)
-            nodes.append(scene.add_line_segments(f"/detections/trace{i}", np.stack([pts[:-1], pts[1:]], axis=1),
-                                                 (220, 60, 220), thickness=0.003))
+            nodes.append(
+                scene.add_line_segments(
+                    f"/detections/trace{i}", np.stack([pts[:-1], pts[1:]], axis=1), (220, 60, 220), thickness=0.003
+                )
+            )
         self._det_nodes = nodes
 
     def _crop(self, crop: dict) -> None:
@@ -173,9 +211,12 @@ class LiveScene:
         # corners come as x-major (front), then y (across), then z: edges join corners differing in one bit
         edges = [(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit]
         colour = (240, 80, 40) if crop.get("decision") == "knot" else (230, 200, 30)
-        self.server.scene.add_line_segments("/stop_condition/crop", np.array([[c[a], c[b]] for a, b in edges],
-                                                                            dtype=np.float32), colour,
-                                            thickness=0.002)
+        self.server.scene.add_line_segments(
+            "/stop_condition/crop",
+            np.array([[c[a], c[b]] for a, b in edges], dtype=np.float32),
+            colour,
+            thickness=0.002,
+        )
 
 
 class VizHub:

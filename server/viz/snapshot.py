@@ -83,8 +83,14 @@ class SceneFeed:
         self._obs: dict[int, Observation] = {}
         self.failures = 0
 
-    async def send(self, event: dict, obs: Observation | None, state: RobotState, cable: np.ndarray | None,
-                   to: Callable[[SceneUpdate], None]) -> None:
+    async def send(
+        self,
+        event: dict,
+        obs: Observation | None,
+        state: RobotState,
+        cable: np.ndarray | None,
+        to: Callable[[SceneUpdate], None],
+    ) -> None:
         """Build the update and hand it on; a failure is logged and never reaches the trial (the 3-D view is a
         convenience: a trial must not stop or count a fault because of it)."""
         try:
@@ -94,27 +100,35 @@ class SceneFeed:
             if self.failures == 1:
                 log.exception("3-D view update failed on %s; the trial goes on", event.get("type"))
 
-    async def update(self, event: dict, obs: Observation | None, state: RobotState,
-                     cable: np.ndarray | None = None) -> SceneUpdate:
+    async def update(
+        self, event: dict, obs: Observation | None, state: RobotState, cable: np.ndarray | None = None
+    ) -> SceneUpdate:
         """One update: the event's detections, crop or primitive, the grippers of ``state`` and, on the
         simulator, the ``cable`` polyline."""
         kind = event.get("type", "")
         up: SceneUpdate = {"t": float(event.get("t", 0.0)), "type": kind}
         if obs is not None:
             self._obs = {obs.frame_id: obs}  # detections refer to the capture just before them
-            up["cloud"] = await asyncio.to_thread(downsample_cloud, obs, self.cfg.max_cloud_points,
-                                                  self.cfg.raised_m)
+            up["cloud"] = await asyncio.to_thread(downsample_cloud, obs, self.cfg.max_cloud_points, self.cfg.raised_m)
         last = self._obs.get(int(event.get("frame_id", -1)))
         if kind == "perceived" and last is not None:
             up["detections"] = await asyncio.to_thread(self._detections, event, last)
         if kind == "stop_checked":
-            up["crop"] = {"corners_m": event.get("crop", {}).get("corners_m", []),
-                          "decision": event.get("result", {}).get("decision", "")}
+            up["crop"] = {
+                "corners_m": event.get("crop", {}).get("corners_m", []),
+                "decision": event.get("result", {}).get("decision", ""),
+            }
         if kind in ("action_started", "action_finished"):
             up["primitive"] = event.get("primitive") if kind == "action_started" else None
-        up["grippers"] = {arm.value: {"position": list(state.poses[arm].position),
-                                      "wxyz": list(state.poses[arm].wxyz), "grip": state.grips[arm].value,
-                                      "holding": bool(state.holding.get(arm, False))} for arm in state.poses}
+        up["grippers"] = {
+            arm.value: {
+                "position": list(state.poses[arm].position),
+                "wxyz": list(state.poses[arm].wxyz),
+                "grip": state.grips[arm].value,
+                "holding": bool(state.holding.get(arm, False)),
+            }
+            for arm in state.poses
+        }
         if cable is not None:
             up["cable"] = np.asarray(cable, dtype=np.float32)[:: self.cfg.cable_stride]
         return up
@@ -129,9 +143,15 @@ class SceneFeed:
                 continue
             lo, hi = np.percentile(pts, 5, axis=0), np.percentile(pts, 95, axis=0)
             pulls = [p for q in k.get("pull_points", [])[:2] if (p := lift(obs, q, s)) is not None]
-            knots.append({"center": ((lo + hi) / 2).round(4).tolist(), "size": np.maximum(hi - lo, 0.01).round(4)
-                          .tolist(), "class": k.get("class", "knot"), "score": float(k.get("score", 0.0)),
-                          "pull_points": pulls})
+            knots.append(
+                {
+                    "center": ((lo + hi) / 2).round(4).tolist(),
+                    "size": np.maximum(hi - lo, 0.01).round(4).tolist(),
+                    "class": k.get("class", "knot"),
+                    "score": float(k.get("score", 0.0)),
+                    "pull_points": pulls,
+                }
+            )
         traces = []
         for tr in d.get("traces", []):
             line = [p for q in tr.get("path", []) if (p := lift(obs, q, s)) is not None]

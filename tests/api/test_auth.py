@@ -15,10 +15,15 @@ async def test_login_session_me_and_logout(api: Api) -> None:
     c, csrf = await api.session("operator", "operator-password")
     me = (await c.get("/api/me")).json()
     assert me["username"] == "operator" and me["role"] == "operator" and me["auth"] == "session"
-    cookies = [v.lower() for k, v in (await httpx.AsyncClient(transport=api.client._transport,
-                                                               base_url="http://testserver").post(
-        "/api/auth/login", json={"username": "operator", "password": "operator-password"})).headers.multi_items()
-        if k == "set-cookie"]
+    cookies = [
+        v.lower()
+        for k, v in (
+            await httpx.AsyncClient(transport=api.client._transport, base_url="http://testserver").post(
+                "/api/auth/login", json={"username": "operator", "password": "operator-password"}
+            )
+        ).headers.multi_items()
+        if k == "set-cookie"
+    ]
     assert any(c_.startswith("sgtm_session=") and "httponly" in c_ and "samesite=lax" in c_ for c_ in cookies)
     r = await c.post("/api/auth/logout", headers={"X-CSRF-Token": csrf})
     assert r.status_code == 204
@@ -73,28 +78,33 @@ async def test_token_cannot_exceed_its_owners_role(api: Api) -> None:
 
 async def test_disabled_user_loses_access(api: Api) -> None:
     c = api.client
-    assert (await c.patch(f"/api/users/{api.user_ids['viewer']}", json={"active": False},
-                          headers=api.auth("admin"))).status_code == 200
+    assert (
+        await c.patch(f"/api/users/{api.user_ids['viewer']}", json={"active": False}, headers=api.auth("admin"))
+    ).status_code == 200
     assert (await c.get("/api/trials", headers=api.auth("viewer"))).status_code == 401
 
 
 async def test_last_admin_cannot_be_demoted(api: Api) -> None:
-    r = await api.client.patch(f"/api/users/{api.user_ids['admin']}", json={"role": "viewer"},
-                               headers=api.auth("admin"))
+    r = await api.client.patch(
+        f"/api/users/{api.user_ids['admin']}", json={"role": "viewer"}, headers=api.auth("admin")
+    )
     assert r.status_code == 409 and "last active admin" in r.json()["detail"]
 
 
 @ONLY_SQLITE
 async def test_failed_logins_are_rate_limited(api: Api) -> None:
     c = httpx.AsyncClient(transport=api.client._transport, base_url="http://testserver")
-    codes = [(await c.post("/api/auth/login", json={"username": "viewer", "password": "wrong"})).status_code
-             for _ in range(7)]
+    codes = [
+        (await c.post("/api/auth/login", json={"username": "viewer", "password": "wrong"})).status_code
+        for _ in range(7)
+    ]
     assert codes[:5] == [401] * 5 and codes[5:] == [429, 429]
     r = await c.post("/api/auth/login", json={"username": "viewer", "password": "viewer-password"})
     assert r.status_code == 429 and int(r.headers["retry-after"]) > 0  # even the right password waits
     # another user is not locked out by this one's failures
-    assert (await c.post("/api/auth/login", json={"username": "operator", "password": "operator-password"})
-            ).status_code == 200
+    assert (
+        await c.post("/api/auth/login", json={"username": "operator", "password": "operator-password"})
+    ).status_code == 200
     await c.aclose()
 
 
@@ -106,14 +116,14 @@ async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp
     from server.config import Settings
 
     said: list[str] = []
-    app = create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False),
-                     announce=said.append)
+    app = create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False), announce=said.append)
     async with LifespanManager(app) as mgr:
         pw = said[0].split("password ")[1].split(" ")[0]
         async with httpx.AsyncClient(transport=httpx.ASGITransport(app=mgr.app), base_url="http://t") as c:
             assert (await c.post("/api/auth/login", json={"username": "admin", "password": pw})).status_code == 200
-    async with LifespanManager(create_app(Settings(data_dir=tmp_path / "d", database_url=db_url,
-                                                   run_jobs=False), announce=said.append)):
+    async with LifespanManager(
+        create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False), announce=said.append)
+    ):
         assert len(said) == 2  # the second start announces the reset command, not a password
     assert len(said) == 2 and pw not in said[1] and "set-password" in said[1]  # never printed again
 
@@ -144,8 +154,9 @@ async def test_parallel_guesses_do_not_pass_the_throttle(api: Api) -> None:
     import asyncio
 
     c = httpx.AsyncClient(transport=api.client._transport, base_url="http://testserver")
-    rs = await asyncio.gather(*(c.post("/api/auth/login", json={"username": "admin", "password": f"guess{i}"})
-                                for i in range(12)))
+    rs = await asyncio.gather(
+        *(c.post("/api/auth/login", json={"username": "admin", "password": f"guess{i}"}) for i in range(12))
+    )
     codes = sorted(r.status_code for r in rs)
     assert codes.count(401) == 5 and codes.count(429) == 7
     await c.aclose()
@@ -154,8 +165,9 @@ async def test_parallel_guesses_do_not_pass_the_throttle(api: Api) -> None:
 async def test_a_new_password_ends_open_sessions(api: Api) -> None:
     c2, _csrf = await api.session("viewer", "viewer-password")
     assert (await c2.get("/api/me")).status_code == 200
-    r = await api.client.patch(f"/api/users/{api.user_ids['viewer']}", json={"password": "brand-new-password"},
-                               headers=api.auth("admin"))
+    r = await api.client.patch(
+        f"/api/users/{api.user_ids['viewer']}", json={"password": "brand-new-password"}, headers=api.auth("admin")
+    )
     assert r.status_code == 200
     assert (await c2.get("/api/me")).status_code == 401
     await c2.aclose()
@@ -164,6 +176,7 @@ async def test_a_new_password_ends_open_sessions(api: Api) -> None:
 
 @ONLY_SQLITE
 async def test_duplicate_username_is_409(api: Api) -> None:
-    r = await api.client.post("/api/users", json={"username": "viewer", "password": "password123"},
-                                     headers=api.auth("admin"))
+    r = await api.client.post(
+        "/api/users", json={"username": "viewer", "password": "password123"}, headers=api.auth("admin")
+    )
     assert r.status_code == 409

@@ -63,12 +63,15 @@ def test_trial_streams_resumes_and_serves_frames(server: LiveServer) -> None:
     assert trial["clock_s"] >= 8
     frames = c.get(f"/api/trials/{t['id']}/frames", headers=h).json()
     assert frames and frames[0]["n"] == 0
-    gray = cv2.imdecode(np.frombuffer(c.get(frames[0]["urls"]["gray"], headers=h).content, np.uint8),
-                        cv2.IMREAD_UNCHANGED)
-    depth = cv2.imdecode(np.frombuffer(c.get(frames[0]["urls"]["depth"], headers=h).content, np.uint8),
-                         cv2.IMREAD_UNCHANGED)
-    over = cv2.imdecode(np.frombuffer(c.get(frames[0]["urls"]["overlay"], headers=h).content, np.uint8),
-                        cv2.IMREAD_UNCHANGED)
+    gray = cv2.imdecode(
+        np.frombuffer(c.get(frames[0]["urls"]["gray"], headers=h).content, np.uint8), cv2.IMREAD_UNCHANGED
+    )
+    depth = cv2.imdecode(
+        np.frombuffer(c.get(frames[0]["urls"]["depth"], headers=h).content, np.uint8), cv2.IMREAD_UNCHANGED
+    )
+    over = cv2.imdecode(
+        np.frombuffer(c.get(frames[0]["urls"]["overlay"], headers=h).content, np.uint8), cv2.IMREAD_UNCHANGED
+    )
     assert gray.ndim == 2 and depth.dtype == np.uint16 and over.shape == (*gray.shape, 3)
     assert (over != cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)).any()  # detections drawn
     import io
@@ -96,8 +99,9 @@ def test_cancel_during_a_primitive(server: LiveServer) -> None:
     action = wait_for(in_action, 120, "a primitive to start")
     r = c.post(f"/api/trials/{t['id']}/cancel", headers=h)
     assert r.status_code == 200 and r.json()["cancel_requested"]
-    wait_for(lambda: c.get(f"/api/trials/{t['id']}", headers=h).json()["status"] == "cancelled", 90,
-             "the trial to stop")
+    wait_for(
+        lambda: c.get(f"/api/trials/{t['id']}", headers=h).json()["status"] == "cancelled", 90, "the trial to stop"
+    )
     ev = c.get(url, headers=h).json()
     fin = [e for e in ev if e["type"] == "action_finished" and e["payload"]["index"] == action["payload"]["index"]]
     assert fin and fin[0]["payload"]["outcome"] == "cancelled"

@@ -25,13 +25,24 @@ async def _cookie_client(api: Api, role: str) -> httpx.AsyncClient:
 
 
 def _result(tier: int, untangled: bool, verified: bool, modes: list[str]) -> dict:
-    return TrialResult(tier=tier, untangled=untangled, untangled_at_end=untangled, terminated=verified,
-                       termination_correct=verified, false_termination=False, actions=4,
-                       time_to_untangle_s=120.0 if untangled and tier else (0.0 if tier == 0 else None),
-                       time_to_terminate_s=200.0 if verified else None, knots_initial=tier, knots_untangled=tier
-                       if untangled else 0, time_to_untangle_knots_s=[120.0] * tier if untangled else [],
-                       duration_s=300.0, wall_s=100.0, reason="terminated" if verified
-                       else "time_cap", failure_modes=modes).to_dict()
+    return TrialResult(
+        tier=tier,
+        untangled=untangled,
+        untangled_at_end=untangled,
+        terminated=verified,
+        termination_correct=verified,
+        false_termination=False,
+        actions=4,
+        time_to_untangle_s=120.0 if untangled and tier else (0.0 if tier == 0 else None),
+        time_to_terminate_s=200.0 if verified else None,
+        knots_initial=tier,
+        knots_untangled=tier if untangled else 0,
+        time_to_untangle_knots_s=[120.0] * tier if untangled else [],
+        duration_s=300.0,
+        wall_s=100.0,
+        reason="terminated" if verified else "time_cap",
+        failure_modes=modes,
+    ).to_dict()
 
 
 async def _add_trials(api: Api, n: int, **spec) -> list[int]:
@@ -149,8 +160,11 @@ async def test_metrics_page_shows_ours_beside_the_papers(api: Api) -> None:
 @ONLY_SQLITE
 async def test_user_text_is_escaped_on_the_trial_page(api: Api) -> None:
     (tid,) = await _add_trials(api, 1)
-    r = await api.client.post(f"/api/trials/{tid}/failures", headers=api.auth("operator"),
-                                     json={"mode": "B", "note": "</script><script>alert(1)</script>"})
+    r = await api.client.post(
+        f"/api/trials/{tid}/failures",
+        headers=api.auth("operator"),
+        json={"mode": "B", "note": "</script><script>alert(1)</script>"},
+    )
     assert r.status_code == 201
     c = await _cookie_client(api, "viewer")
     try:
@@ -169,8 +183,14 @@ async def test_the_viewer_page_and_recordings_need_auth(api: Api) -> None:
         page = await c.get("/viewer/")
         assert page.status_code == 200 and "SandboxWorker" in page.text and "Viser" in page.text
         state = (await c.get(f"/api/trials/{tid}/viewer")).json()
-        assert state == {"live": False, "closing": False, "clients": 0, "recording": None,
-                         "websocket_path": None, "replay_path": None}
+        assert state == {
+            "live": False,
+            "closing": False,
+            "clients": 0,
+            "recording": None,
+            "websocket_path": None,
+            "replay_path": None,
+        }
         assert (await c.get(f"/api/trials/{tid}/scene.viser")).status_code == 404
         bad = await api.client.get(f"/viewer/recordings/{tid}.viser", params={"ticket": "1.1.9999999999.x"})
         assert bad.status_code == 403
@@ -178,14 +198,17 @@ async def test_the_viewer_page_and_recordings_need_auth(api: Api) -> None:
         await c.aclose()
 
 
-@pytest.mark.parametrize("target", ["//evil.example/x", "/\\evil.example", "/\t/evil.example", "https://evil.example",
-                                    "/%0a/x y"])
+@pytest.mark.parametrize(
+    "target", ["//evil.example/x", "/\\evil.example", "/\t/evil.example", "https://evil.example", "/%0a/x y"]
+)
 @ONLY_SQLITE
 async def test_login_next_never_leaves_the_site(api: Api, target: str) -> None:
     r = await api.client.get("/login", params={"next": target})
     assert 'data-next="/trials"' in r.text
-    assert r.headers["x-frame-options"] == "SAMEORIGIN" and "frame-ancestors 'self'" in r.headers[
-        "content-security-policy"]
+    assert (
+        r.headers["x-frame-options"] == "SAMEORIGIN"
+        and "frame-ancestors 'self'" in r.headers["content-security-policy"]
+    )
 
 
 @ONLY_SQLITE
@@ -225,10 +248,16 @@ async def test_the_viewer_page_is_sandboxed_and_only_points_at_this_service(api:
         csp = own.headers["content-security-policy"]
         assert "sandbox allow-scripts" in csp and "allow-same-origin" not in csp and "frame-ancestors 'self'" in csp
         assert "connect-src ws://testserver" in csp
-        replay = await c.get("/viewer/", params={"playbackPath": "http://testserver/viewer/recordings/3.viser?ticket=x"})
+        replay = await c.get(
+            "/viewer/", params={"playbackPath": "http://testserver/viewer/recordings/3.viser?ticket=x"}
+        )
         assert replay.status_code == 200
-        for key, bad in (("websocket", "wss://evil.example/"), ("websocket", "ws://testserver/api/trials"),
-                         ("playbackPath", "https://evil.example/x.viser"), ("playbackPath", "/static/x.viser")):
+        for key, bad in (
+            ("websocket", "wss://evil.example/"),
+            ("websocket", "ws://testserver/api/trials"),
+            ("playbackPath", "https://evil.example/x.viser"),
+            ("playbackPath", "/static/x.viser"),
+        ):
             r = await c.get("/viewer/", params={key: bad})
             assert r.status_code == 400 and key in r.json()["detail"], (key, bad)
     finally:
@@ -259,5 +288,10 @@ async def test_every_page_outside_the_api_needs_a_sign_in(api: Api) -> None:
             assert r.status_code in (303, 401, 403), (method, path, r.status_code)
             if r.status_code == 303:
                 assert r.headers["location"].startswith(("/login", "/trials")), (method, path)
-    assert {("GET", "/trials"), ("GET", "/trials/new"), ("GET", "/metrics"), ("GET", "/viewer/"),
-            ("GET", "/viewer/recordings/{trial_id}.viser")} <= seen
+    assert {
+        ("GET", "/trials"),
+        ("GET", "/trials/new"),
+        ("GET", "/metrics"),
+        ("GET", "/viewer/"),
+        ("GET", "/viewer/recordings/{trial_id}.viser"),
+    } <= seen

@@ -36,11 +36,22 @@ NEEDS = {
     ("GET", "/api/trials/{trial_id}/viewer"): "viewer",
     ("GET", "/api/trials/{trial_id}/scene.viser"): "viewer",
 }
-PARAMS = {"trial_id": "1", "n": "0", "kind": "gray.png", "failure_id": "999", "token_id": "999", "user_id": "999",
-          "batch_id": "1"}
-BODIES = {("POST", "/api/trials"): {"tier": 0, "seed": 1}, ("POST", "/api/trials/{trial_id}/failures"): {"mode": "A"},
-          ("POST", "/api/batches"): {"tiers": [0], "per_tier": 1}, ("POST", "/api/tokens"): {"name": "x"},
-          ("PATCH", "/api/users/{user_id}"): {}}
+PARAMS = {
+    "trial_id": "1",
+    "n": "0",
+    "kind": "gray.png",
+    "failure_id": "999",
+    "token_id": "999",
+    "user_id": "999",
+    "batch_id": "1",
+}
+BODIES = {
+    ("POST", "/api/trials"): {"tier": 0, "seed": 1},
+    ("POST", "/api/trials/{trial_id}/failures"): {"mode": "A"},
+    ("POST", "/api/batches"): {"tiers": [0], "per_tier": 1},
+    ("POST", "/api/tokens"): {"name": "x"},
+    ("PATCH", "/api/users/{user_id}"): {},
+}
 
 
 def _routes(app) -> set[tuple[str, str]]:

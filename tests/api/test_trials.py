@@ -9,13 +9,24 @@ from tests.helpers.api import Api
 
 
 def _result(tier: int, untangled: bool, modes: list[str]) -> dict:
-    return TrialResult(tier=tier, untangled=untangled, untangled_at_end=untangled, terminated=untangled,
-                       termination_correct=untangled, false_termination=False, actions=4,
-                       time_to_untangle_s=50.0 if untangled else None,
-                       time_to_terminate_s=80.0 if untangled else None, knots_initial=1,
-                       knots_untangled=int(untangled), time_to_untangle_knots_s=[50.0] if untangled else [],
-                       duration_s=80.0, wall_s=90.0, reason="terminated" if untangled else "time_cap",
-                       failure_modes=modes).to_dict()
+    return TrialResult(
+        tier=tier,
+        untangled=untangled,
+        untangled_at_end=untangled,
+        terminated=untangled,
+        termination_correct=untangled,
+        false_termination=False,
+        actions=4,
+        time_to_untangle_s=50.0 if untangled else None,
+        time_to_terminate_s=80.0 if untangled else None,
+        knots_initial=1,
+        knots_untangled=int(untangled),
+        time_to_untangle_knots_s=[50.0] if untangled else [],
+        duration_s=80.0,
+        wall_s=90.0,
+        reason="terminated" if untangled else "time_cap",
+        failure_modes=modes,
+    ).to_dict()
 
 
 async def _finish(api: Api, trial_id: int, result: dict) -> None:
@@ -28,8 +39,9 @@ async def _finish(api: Api, trial_id: int, result: dict) -> None:
     svc = api.app.state.services
     async with svc.sm() as s:  # claimed by a worker "test", as the runner would
         job_id = await s.scalar(select(Trial.job_id).where(Trial.id == trial_id))
-        await s.execute(update(Job).where(Job.id == job_id).values(status=JobStatus.RUNNING, worker_id="test",
-                                                                   attempt=1))
+        await s.execute(
+            update(Job).where(Job.id == job_id).values(status=JobStatus.RUNNING, worker_id="test", attempt=1)
+        )
         await s.commit()
     ing = TrialIngest(svc.sm, svc.bus, svc.settings.data_dir, trial_id, 1)
     await ing.event({"type": "trial_started", "seq": 0, "t": 0.0, "config": {}, "cap_s": 900})
@@ -62,19 +74,21 @@ async def test_failure_modes_auto_confirm_override_and_delete(api: Api) -> None:
     assert [(r["mode"], r["source"]) for r in recs] == [("E", "auto")]
     auto = recs[0]["id"]
     assert (await c.get(f"/api/trials/{t['id']}", headers=op)).json()["failure_modes"] == ["E"]
-    r = await c.post(f"/api/trials/{t['id']}/failures", json={"mode": "B", "refers_to": auto, "verdict": "confirm"},
-                     headers=op)
+    r = await c.post(
+        f"/api/trials/{t['id']}/failures", json={"mode": "B", "refers_to": auto, "verdict": "confirm"}, headers=op
+    )
     assert r.status_code == 422 and "override" in r.json()["detail"]
-    r = await c.post(f"/api/trials/{t['id']}/failures",
-                     json={"mode": "C", "note": "twisted loop, not a bad grasp", "refers_to": auto,
-                           "verdict": "override"}, headers=op)
+    r = await c.post(
+        f"/api/trials/{t['id']}/failures",
+        json={"mode": "C", "note": "twisted loop, not a bad grasp", "refers_to": auto, "verdict": "override"},
+        headers=op,
+    )
     assert r.status_code == 201 and r.json()["author"] == "operator"
     fid = r.json()["id"]
     assert (await c.get(f"/api/trials/{t['id']}", headers=op)).json()["failure_modes"] == ["C"]
     assert (await c.delete(f"/api/trials/{t['id']}/failures/{auto}", headers=op)).status_code == 409
     # another operator may not delete it; an admin may
-    await c.post("/api/users", json={"username": "op2", "password": "op2-password", "role": "operator"},
-                 headers=admin)
+    await c.post("/api/users", json={"username": "op2", "password": "op2-password", "role": "operator"}, headers=admin)
     c2, csrf = await api.session("op2", "op2-password")
     r = await c2.delete(f"/api/trials/{t['id']}/failures/{fid}", headers={"X-CSRF-Token": csrf})
     assert r.status_code == 403
@@ -85,15 +99,17 @@ async def test_failure_modes_auto_confirm_override_and_delete(api: Api) -> None:
 
 async def test_batch_queues_the_protocol_and_reports_progress_and_tables(api: Api) -> None:
     c, op = api.client, api.auth("operator")
-    r = await c.post("/api/batches", json={"tiers": [0, 1], "per_tier": 6, "seed": 100, "perception": "oracle"},
-                     headers=op)
+    r = await c.post(
+        "/api/batches", json={"tiers": [0, 1], "per_tier": 6, "seed": 100, "perception": "oracle"}, headers=op
+    )
     assert r.status_code == 201
     b = r.json()
     assert b["progress"]["total"] == 12 and b["progress"]["queued"] == 12 and b["progress"]["finished"] == 0
     trials = (await c.get(f"/api/trials?batch={b['id']}&limit=100", headers=op)).json()["items"]
     t1 = [t for t in trials if t["tier"] == 1]
-    assert {(t["tightness"], t["position"]) for t in t1} == {(x, y) for x in ("loose", "dense")
-                                                            for y in ("side", "mid", "center")}
+    assert {(t["tightness"], t["position"]) for t in t1} == {
+        (x, y) for x in ("loose", "dense") for y in ("side", "mid", "center")
+    }
     assert {t["seed"] for t in trials} == set(range(100, 106))
     assert all(t["perception"] == "oracle" for t in trials)
     for t in trials[:3]:
@@ -105,8 +121,10 @@ async def test_batch_queues_the_protocol_and_reports_progress_and_tables(api: Ap
 
 async def test_metrics_aggregate_finished_trials_with_wilson_intervals(api: Api) -> None:
     c, op = api.client, api.auth("operator")
-    ids = [(await c.post("/api/trials", json={"tier": 1, "seed": s, "tightness": "loose"}, headers=op)).json()["id"]
-           for s in range(4)]
+    ids = [
+        (await c.post("/api/trials", json={"tier": 1, "seed": s, "tightness": "loose"}, headers=op)).json()["id"]
+        for s in range(4)
+    ]
     for i, tid in enumerate(ids):
         await _finish(api, tid, _result(1, i < 3, [] if i < 3 else ["A"]))
     m = (await c.get("/api/metrics?tier=1&perception=classical", headers=op)).json()

@@ -49,15 +49,30 @@ async def test_requests_that_are_not_json_or_too_big(api: Api) -> None:
 
 async def test_unknown_ids_and_out_of_range_parameters(api: Api) -> None:
     c, h = api.client, api.auth("admin")
-    for url in ("/api/trials/12345", "/api/trials/12345/events", "/api/trials/12345/frames",
-                "/api/trials/12345/failures", "/api/batches/77", "/api/trials/12345/frames/0/gray.png"):
+    for url in (
+        "/api/trials/12345",
+        "/api/trials/12345/events",
+        "/api/trials/12345/frames",
+        "/api/trials/12345/failures",
+        "/api/batches/77",
+        "/api/trials/12345/frames/0/gray.png",
+    ):
         r = await c.get(url, headers=h)
         assert r.status_code == 404, url
         assert "12345" in r.json()["detail"] or "77" in r.json()["detail"]
-    for url in ("/api/trials/99999999999999999999", "/api/trials/0", "/api/trials/abc",
-                "/api/trials?limit=0", "/api/trials?limit=100000", "/api/trials?offset=-1", "/api/trials?tier=7",
-                "/api/trials?status=exploded", "/api/trials/1/frames/0/face.jpg", "/api/metrics?backend=moon",
-                "/api/trials/1/frames/-1/gray.png"):
+    for url in (
+        "/api/trials/99999999999999999999",
+        "/api/trials/0",
+        "/api/trials/abc",
+        "/api/trials?limit=0",
+        "/api/trials?limit=100000",
+        "/api/trials?offset=-1",
+        "/api/trials?tier=7",
+        "/api/trials?status=exploded",
+        "/api/trials/1/frames/0/face.jpg",
+        "/api/metrics?backend=moon",
+        "/api/trials/1/frames/-1/gray.png",
+    ):
         r = await c.get(url, headers=h)
         assert r.status_code == 422, f"{url}: {r.status_code} {r.text}"
     r = await c.get("/api/trials/1/events", headers={**h, "Last-Event-ID": "yesterday"})
@@ -74,8 +89,7 @@ async def test_unknown_ids_and_out_of_range_parameters(api: Api) -> None:
 
 @ONLY_SQLITE
 async def test_robot_trial_on_a_simulator_only_service_is_409(api: Api) -> None:
-    r = await api.client.post("/api/trials", json={"tier": 1, "backend": "robot"},
-                                     headers=api.auth("operator"))
+    r = await api.client.post("/api/trials", json={"tier": 1, "backend": "robot"}, headers=api.auth("operator"))
     assert r.status_code == 409 and "--backend robot" in r.json()["detail"]
 
 
@@ -99,14 +113,16 @@ async def test_chunked_bodies_over_the_limit_are_413(api: Api) -> None:
         for _ in range(40):
             yield b"x" * 50_000
 
-    r = await api.client.post("/api/trials", content=chunks(),
-                                     headers={**api.auth("operator"), "Content-Type": "application/json"})
+    r = await api.client.post(
+        "/api/trials", content=chunks(), headers={**api.auth("operator"), "Content-Type": "application/json"}
+    )
     assert r.status_code == 413
 
     async def small():
         yield b'{"tier": 0, '
         yield b'"seed": 1}'
 
-    r = await api.client.post("/api/trials", content=small(),
-                                     headers={**api.auth("operator"), "Content-Type": "application/json"})
+    r = await api.client.post(
+        "/api/trials", content=small(), headers={**api.auth("operator"), "Content-Type": "application/json"}
+    )
     assert r.status_code == 201, r.text

@@ -25,16 +25,28 @@ from tests.helpers.db import ONLY_SQLITE
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 pytestmark = ONLY_SQLITE  # the relay does not depend on the database
 
-CAMERA = msgspec.msgpack.encode(_messages.ViewerCameraMessage(
-    wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 1.0), fov=1.0, near=0.01, far=10.0, image_height=480,
-    image_width=640, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0)).as_serializable_dict())
+CAMERA = msgspec.msgpack.encode(
+    _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(0.0, 0.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=10.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.0),
+        up_direction=(0.0, 0.0, 1.0),
+    ).as_serializable_dict()
+)
 
 
 @pytest.fixture
 def client(tmp_path: Path, db_url: str, monkeypatch):
     monkeypatch.setattr(viewer, "RECHECK_S", 0.3)
-    app = create_app(Settings(data_dir=tmp_path / "data", database_url=db_url, admin_password=ADMIN_PASSWORD,
-                              run_jobs=False), announce=lambda _m: None)
+    app = create_app(
+        Settings(data_dir=tmp_path / "data", database_url=db_url, admin_password=ADMIN_PASSWORD, run_jobs=False),
+        announce=lambda _m: None,
+    )
     with TestClient(app, base_url="http://testserver") as c:
         hub = VizHub()
         app.state.services.viz = hub

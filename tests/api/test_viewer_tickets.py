@@ -20,6 +20,14 @@ def test_tampered_foreign_or_junk_tickets_are_refused() -> None:
     assert t.check(f"t1.{trial}.{exp}.{mac}", 7) is None  # another token
     assert t.check(f"{cred}.{trial}.{int(exp) + 9999}.{mac}", 7) is None  # a longer life
     assert ViewerTickets(key=b"x" * 32).check(ticket, 7) is None  # another service's key
-    for junk in (None, "", "a.b.c.d", "s1.2.3", "x" * 500, f"{cred}.{trial}.{exp}.{mac[:-1]}\u00e9",
-                 f"{cred}.{trial}.{exp}.{mac}\n", "s1.7.99999999999.\u00e9\u00e9\u00e9"):
+    for junk in (
+        None,
+        "",
+        "a.b.c.d",
+        "s1.2.3",
+        "x" * 500,
+        f"{cred}.{trial}.{exp}.{mac[:-1]}\u00e9",
+        f"{cred}.{trial}.{exp}.{mac}\n",
+        "s1.7.99999999999.\u00e9\u00e9\u00e9",
+    ):
         assert t.check(junk, 7) is None

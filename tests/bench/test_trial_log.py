@@ -40,8 +40,21 @@ def test_a_torn_last_line_is_ignored_and_a_bad_line_is_named(tmp_path):
 @pytest.mark.slow
 def test_resume_runs_only_the_missing_trials_and_reports_the_whole_log(tmp_path):
     log = tmp_path / "protocol.jsonl"
-    common = ["bench", "trials", "--tiers", "0", "--perception", "oracle", "--time-cap", "5", "--workers", "1",
-              "--log", str(log), "--json"]
+    common = [
+        "bench",
+        "trials",
+        "--tiers",
+        "0",
+        "--perception",
+        "oracle",
+        "--time-cap",
+        "5",
+        "--workers",
+        "1",
+        "--log",
+        str(log),
+        "--json",
+    ]
     first = sgtm(*common, "--per-tier", "2")
     assert first.returncode == 0, first.stderr
     assert len(log.read_text().splitlines()) == 2

@@ -52,8 +52,9 @@ def test_topology_reports_bad_files_and_keeps_going(tmp_path):
     np.save(flat, np.zeros((10, 2)))
     junk = tmp_path / "junk.json"
     junk.write_text("{not json")
-    res = run("topology", str(good), str(short), str(nan), str(flat), str(junk), str(tmp_path / "missing.npy"),
-              "--json")
+    res = run(
+        "topology", str(good), str(short), str(nan), str(flat), str(junk), str(tmp_path / "missing.npy"), "--json"
+    )
     assert res.returncode != 0
     lines = [json.loads(x) for x in res.stdout.splitlines()]
     assert len(lines) == 1
@@ -63,8 +64,13 @@ def test_topology_reports_bad_files_and_keeps_going(tmp_path):
     err = res.stderr.splitlines()
     assert len(err) == 5
     assert "Traceback" not in res.stderr
-    for path, word in ((short, "at least 4"), (nan, "NaN"), (flat, "N x 3"), (junk, "invalid JSON"),
-                       (tmp_path / "missing.npy", "no such file")):
+    for path, word in (
+        (short, "at least 4"),
+        (nan, "NaN"),
+        (flat, "N x 3"),
+        (junk, "invalid JSON"),
+        (tmp_path / "missing.npy", "no such file"),
+    ):
         assert any(str(path) in line and word in line for line in err), (path, err)
 
 
@@ -136,12 +142,23 @@ def test_bench_perception_json(tmp_path):
 @pytest.mark.slow
 def test_one_short_trial_end_to_end(tmp_path):
     out = tmp_path / "trial"
-    res = run("trial", "--tier", "0", "--seed", "1", "--perception", "oracle", "--time-cap", "45",
-              "--out", str(out), "--json")
+    res = run(
+        "trial", "--tier", "0", "--seed", "1", "--perception", "oracle", "--time-cap", "45", "--out", str(out), "--json"
+    )
     assert res.returncode == 0, res.stderr
     r = json.loads(res.stdout)
-    for key in ("untangled", "terminated", "termination_correct", "false_termination", "actions",
-                "time_to_untangle_s", "time_to_terminate_s", "knots_untangled", "failure_modes", "sim_rtf"):
+    for key in (
+        "untangled",
+        "terminated",
+        "termination_correct",
+        "false_termination",
+        "actions",
+        "time_to_untangle_s",
+        "time_to_terminate_s",
+        "knots_untangled",
+        "failure_modes",
+        "sim_rtf",
+    ):
         assert key in r
     assert r["untangled"] and r["time_to_untangle_s"] == 0.0  # tier 0 starts untangled
     assert r["actions"] >= 1 and r["sim_rtf"] > 0
@@ -149,8 +166,9 @@ def test_one_short_trial_end_to_end(tmp_path):
     mix = r["action_mix"]
     assert sum(p["count"] for p in mix["per_primitive"].values()) == mix["actions"] == r["actions"]
     assert sum(sum(p["outcomes"].values()) for p in mix["per_primitive"].values()) == r["actions"]
-    booked = sum(p[k] for p in mix["per_primitive"].values()
-                 for k in ("robot_s", "capture_s", "perception_s", "planning_s"))
+    booked = sum(
+        p[k] for p in mix["per_primitive"].values() for k in ("robot_s", "capture_s", "perception_s", "planning_s")
+    )
     assert booked + mix["between_actions_s"] == pytest.approx(r["duration_s"], abs=0.05)
     assert booked == pytest.approx(r["duration_s"], rel=0.2)  # nearly all of it inside action cycles
     assert set(mix["recovery_shakes"]) == {"no_grasp", "unreachable", "grasp_missed", "fault", "other"}

@@ -28,12 +28,19 @@ def test_serve_rejects_bad_settings_in_one_line(tmp_path) -> None:
         s.bind(("127.0.0.1", 0))
         s.listen()
         busy = s.getsockname()[1]
-        cases = [(["--port", str(busy)], "in use"), (["--port", "70000"], "--port"),
-                 (["--database-url", "mysql://x/y"], "--database-url"), (["--workers", "0"], "--workers"),
-                 (["--data-dir", "/proc/forbidden"], "--data-dir")]
+        cases = [
+            (["--port", str(busy)], "in use"),
+            (["--port", "70000"], "--port"),
+            (["--database-url", "mysql://x/y"], "--database-url"),
+            (["--workers", "0"], "--workers"),
+            (["--data-dir", "/proc/forbidden"], "--data-dir"),
+        ]
         for args, needle in cases:
-            res = run("serve", "--data-dir", str(tmp_path / "d"), *args) if "--data-dir" not in args else \
-                run("serve", *args)
+            res = (
+                run("serve", "--data-dir", str(tmp_path / "d"), *args)
+                if "--data-dir" not in args
+                else run("serve", *args)
+            )
             assert res.returncode == 2, (args, res.stderr)
             assert needle in res.stderr and "Traceback" not in res.stderr, res.stderr
             assert len(res.stderr.strip().splitlines()) == 1
@@ -76,8 +83,21 @@ def test_db_upgrade_and_set_password(tmp_path, request, db) -> None:
 
 @pytest.mark.slow
 def test_bench_api_reports_latency_percentiles() -> None:
-    res = run("bench", "api", "--clients", "5", "--duration", "2", "--sim-trials", "0", "--listed", "3",
-              "--client", "httpx", "--json")
+    res = run(
+        "bench",
+        "api",
+        "--clients",
+        "5",
+        "--duration",
+        "2",
+        "--sim-trials",
+        "0",
+        "--listed",
+        "3",
+        "--client",
+        "httpx",
+        "--json",
+    )
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert out["requests"] > 10 and out["errors"] == 0 and out["client"] == "httpx"

@@ -34,8 +34,7 @@ def test_a_bad_login_shows_an_error(server: LiveServer, page: Page) -> None:
     expect(page).to_have_url(re.compile(r"/login"))
 
 
-def test_an_operator_runs_a_trial_and_reviews_it(server: LiveServer, page: Page, admin: httpx.Client,
-                                                  shots) -> None:
+def test_an_operator_runs_a_trial_and_reviews_it(server: LiveServer, page: Page, admin: httpx.Client, shots) -> None:
     errors = _errors(page)
     sign_in(page, server.url)
     nav = page.get_by_role("navigation")
@@ -60,8 +59,11 @@ def test_an_operator_runs_a_trial_and_reviews_it(server: LiveServer, page: Page,
     expect(status).to_contain_text(re.compile("queued|running"))
 
     # the 3-D view connects through the relay while the trial runs
-    wait_for(lambda: admin.get(f"/api/trials/{trial_id}/viewer").json()["clients"] >= 1, 120,
-             "a viser client through the relay")
+    wait_for(
+        lambda: admin.get(f"/api/trials/{trial_id}/viewer").json()["clients"] >= 1,
+        120,
+        "a viser client through the relay",
+    )
     expect(page.locator("#viewer")).to_have_attribute("src", re.compile(r"websocket=ws"))
     page.evaluate("sgtmReconnect()")  # a dropped stream: the new one resumes after the last event seen
     expect(page.locator("#current-primitive")).to_contain_text(re.compile(r"running \w+"), timeout=120_000)
@@ -78,8 +80,7 @@ def test_an_operator_runs_a_trial_and_reviews_it(server: LiveServer, page: Page,
 
     frame = page.locator("#latest-frame")
     expect(frame).to_have_attribute("src", re.compile(r"/frames/\d+/overlay\.png"))
-    wait_for(lambda: page.evaluate("document.getElementById('latest-frame').naturalWidth") > 0, 30,
-             "the overlay image")
+    wait_for(lambda: page.evaluate("document.getElementById('latest-frame').naturalWidth") > 0, 30, "the overlay image")
     assert page.locator("#filmstrip img").count() == len(admin.get(f"/api/trials/{trial_id}/frames").json()) >= 1
     assert page.locator("#timeline .tl-row").count() >= 1
     expect(page.locator("#metrics")).to_contain_text("Reason")

@@ -12,8 +12,21 @@ from server.db.engine import make_engine
 from server.db.migrate import alembic_config, current, downgrade, upgrade
 from tests.helpers.db import ONLY_SQLITE
 
-TABLES = {"users", "user_sessions", "api_tokens", "jobs", "batches", "trials", "trial_events", "frames",
-          "failure_records", "label_sets", "images", "annotations", "models"}
+TABLES = {
+    "users",
+    "user_sessions",
+    "api_tokens",
+    "jobs",
+    "batches",
+    "trials",
+    "trial_events",
+    "frames",
+    "failure_records",
+    "label_sets",
+    "images",
+    "annotations",
+    "models",
+}
 
 
 async def _tables(url: str) -> set[str]:

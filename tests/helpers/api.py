@@ -52,8 +52,9 @@ async def make_api(app, client: httpx.AsyncClient) -> Api:
     csrf = {"X-CSRF-Token": r.json()["csrf_token"]}
     tokens, ids = {}, {"admin": r.json()["id"]}
     for role in ROLES[:-1]:
-        u = await client.post("/api/users", json={"username": role, "password": f"{role}-password", "role": role},
-                              headers=csrf)
+        u = await client.post(
+            "/api/users", json={"username": role, "password": f"{role}-password", "role": role}, headers=csrf
+        )
         assert u.status_code == 201, u.text
         ids[role] = u.json()["id"]
     t = await client.post("/api/tokens", json={"name": "admin"}, headers=csrf)

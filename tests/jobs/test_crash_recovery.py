@@ -28,8 +28,11 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
     assert kids, "the simulated trial runs in a child process"
     before = c.get(ev_url, headers=h).json()
     srv.kill9()
-    wait_for(lambda: not any(Path(f"/proc/{k}").exists() and "zombie" not in _state(k) for k in kids), 20,
-             "the orphaned trial process to exit")
+    wait_for(
+        lambda: not any(Path(f"/proc/{k}").exists() and "zombie" not in _state(k) for k in kids),
+        20,
+        "the orphaned trial process to exit",
+    )
     if url is None:
         con = sqlite3.connect(data / "sgtm.db")
         assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
@@ -40,8 +43,11 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
         c = httpx.Client(base_url=srv.url, timeout=30)
         h = srv.token()
         want = "running" if policy == "requeue" else "interrupted"
-        trial = wait_for(lambda: (t := c.get(f"/api/trials/{tid}", headers=h).json())["status"] == want and t,
-                         60, f"the trial to be {want}")
+        trial = wait_for(
+            lambda: (t := c.get(f"/api/trials/{tid}", headers=h).json())["status"] == want and t,
+            60,
+            f"the trial to be {want}",
+        )
         after = c.get(ev_url, headers=h).json()
         kept = {e["id"]: e for e in after}
         assert all(kept.get(e["id"]) == e for e in before), "an event committed before the crash changed or vanished"
@@ -51,16 +57,22 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
             assert trial["attempt"] == 2
             # The second attempt starts up as the first did (scene, world, imports at the workers' nice level), and
             # gets the first attempt's 120 s: a loaded CI machine took over 60 s.
-            wait_for(lambda: any(e["attempt"] == 2 for e in c.get(ev_url, headers=h).json()), 120,
-                     "the second attempt to log events")
+            wait_for(
+                lambda: any(e["attempt"] == 2 for e in c.get(ev_url, headers=h).json()),
+                120,
+                "the second attempt to log events",
+            )
             assert c.post(f"/api/trials/{tid}/cancel", headers=h).status_code == 200
             wait_for(lambda: c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "cancelled", 90, "cancel")
         else:
             assert "interrupted" in trial["error"] and trial["attempt"] == 1
             # Not retried: a trial queued after it is claimed (claims go by priority, then age), and it stays put.
             later = c.post("/api/trials", json={"tier": 0, "seed": 1, "time_cap_s": 60}, headers=h).json()["id"]
-            wait_for(lambda: c.get(f"/api/trials/{later}", headers=h).json()["status"] != "queued", 120,
-                     "the runner to claim a later trial")
+            wait_for(
+                lambda: c.get(f"/api/trials/{later}", headers=h).json()["status"] != "queued",
+                120,
+                "the runner to claim a later trial",
+            )
             assert c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "interrupted"
         assert c.get("/api/health").json()["status"] == "ok"
     finally:

@@ -42,16 +42,25 @@ async def _wait_all_finished(api, ids: list[int], timeout_s: float, sample) -> l
 @ONLY_SQLITE
 async def test_robot_trials_run_one_at_a_time(tmp_path, db_url) -> None:
     robot = SimulatedRobot()
-    async with running_app(tmp_path / "data", db_url, backend="robot", workers=2, robot=robot,
-                           heartbeat_s=0.5) as (app, client):
+    async with running_app(tmp_path / "data", db_url, backend="robot", workers=2, robot=robot, heartbeat_s=0.5) as (
+        app,
+        client,
+    ):
         api = await make_api(app, client)
         op = api.auth("operator")
-        a, b = [(await client.post("/api/trials", json={"tier": 0, "seed": s, "time_cap_s": 600,
-                                                         "backend": "robot"}, headers=op)).json()["id"]
-                for s in (0, 1)]
-        sim = (await client.post("/api/trials", json={"tier": 0, "seed": 2, "time_cap_s": 600, "backend": "sim"},
-                                  headers=op)
-               ).json()["id"]
+        a, b = [
+            (
+                await client.post(
+                    "/api/trials", json={"tier": 0, "seed": s, "time_cap_s": 600, "backend": "robot"}, headers=op
+                )
+            ).json()["id"]
+            for s in (0, 1)
+        ]
+        sim = (
+            await client.post(
+                "/api/trials", json={"tier": 0, "seed": 2, "time_cap_s": 600, "backend": "sim"}, headers=op
+            )
+        ).json()["id"]
         runner = app.state.services.runner
         most = {"robot": 0}
 

@@ -59,8 +59,13 @@ def test_claim_order_is_priority_then_age(db_url: str) -> None:
         engine, sm = await _setup(db_url)
         try:
             async with sm() as s:
-                s.add_all([Job(kind=JobKind.SIM_TRIAL, priority=10), Job(kind=JobKind.SIM_TRIAL, priority=0),
-                           Job(kind=JobKind.SIM_TRIAL, priority=10)])
+                s.add_all(
+                    [
+                        Job(kind=JobKind.SIM_TRIAL, priority=10),
+                        Job(kind=JobKind.SIM_TRIAL, priority=0),
+                        Job(kind=JobKind.SIM_TRIAL, priority=10),
+                    ]
+                )
                 await s.commit()
             return [await store.claim(sm, JobKind.SIM_TRIAL, "w") for _ in range(4)]
         finally:
@@ -76,16 +81,39 @@ def test_recovery_rules_by_kind(db_url: str, policy: str) -> None:
         try:
             now = utcnow()
             async with sm() as s:
-                s.add_all([
-                    Job(kind=JobKind.ROBOT_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
-                        heartbeat_at=now, max_attempts=1),
-                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
-                        heartbeat_at=now),
-                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=2, worker_id="otherhost:1",
-                        heartbeat_at=now - timedelta(minutes=5)),  # stale heartbeat, attempts used up
-                    Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id="otherhost:1",
-                        heartbeat_at=now),  # alive elsewhere: left alone
-                ])
+                s.add_all(
+                    [
+                        Job(
+                            kind=JobKind.ROBOT_TRIAL,
+                            status=JobStatus.RUNNING,
+                            attempt=1,
+                            worker_id=DEAD_LOCAL,
+                            heartbeat_at=now,
+                            max_attempts=1,
+                        ),
+                        Job(
+                            kind=JobKind.SIM_TRIAL,
+                            status=JobStatus.RUNNING,
+                            attempt=1,
+                            worker_id=DEAD_LOCAL,
+                            heartbeat_at=now,
+                        ),
+                        Job(
+                            kind=JobKind.SIM_TRIAL,
+                            status=JobStatus.RUNNING,
+                            attempt=2,
+                            worker_id="otherhost:1",
+                            heartbeat_at=now - timedelta(minutes=5),
+                        ),  # stale heartbeat, attempts used up
+                        Job(
+                            kind=JobKind.SIM_TRIAL,
+                            status=JobStatus.RUNNING,
+                            attempt=1,
+                            worker_id="otherhost:1",
+                            heartbeat_at=now,
+                        ),  # alive elsewhere: left alone
+                    ]
+                )
                 await s.commit()
             rec = await store.recover(sm, stale_after_s=30, sim_policy=policy, sim_max_attempts=2)
             assert {r.job_id for r in rec} == {1, 2, 3}
@@ -106,8 +134,16 @@ def test_recovery_keeps_an_operators_cancel_and_finish_respects_the_owner(db_url
         engine, sm = await _setup(db_url)
         try:
             async with sm() as s:
-                s.add(Job(kind=JobKind.SIM_TRIAL, status=JobStatus.RUNNING, attempt=1, worker_id=DEAD_LOCAL,
-                          heartbeat_at=utcnow(), cancel_requested=True))
+                s.add(
+                    Job(
+                        kind=JobKind.SIM_TRIAL,
+                        status=JobStatus.RUNNING,
+                        attempt=1,
+                        worker_id=DEAD_LOCAL,
+                        heartbeat_at=utcnow(),
+                        cancel_requested=True,
+                    )
+                )
                 s.add(Job(kind=JobKind.SIM_TRIAL))
                 await s.commit()
             rec = await store.recover(sm, stale_after_s=30, sim_policy="requeue", sim_max_attempts=3)

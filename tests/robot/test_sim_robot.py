@@ -86,8 +86,13 @@ def test_a_pinched_pull_stops_at_the_force_limit(robot):
     w.grasp(Arm.LEFT, Grip.PINCH, s=0.30)
     w.grasp(Arm.RIGHT, Grip.PINCH, s=0.35)
     # 0.07 m of cable between the jaws, pulled 0.5 m apart: the cable's load stops the motion.
-    res = asyncio.run(robot.move({Arm.LEFT: Pose.top_down((0.35, 0.25, 0.1)),
-                                  Arm.RIGHT: Pose.top_down((0.35, -0.25, 0.1))}, speed=0.1, force_limit=5.0))
+    res = asyncio.run(
+        robot.move(
+            {Arm.LEFT: Pose.top_down((0.35, 0.25, 0.1)), Arm.RIGHT: Pose.top_down((0.35, -0.25, 0.1))},
+            speed=0.1,
+            force_limit=5.0,
+        )
+    )
     assert res.stopped_by_force and not res.completed
     assert max(res.peak_force_n.values()) > 5.0
 

@@ -45,15 +45,18 @@ class Bench:
         async def emit(ev, obs=None):
             self.events.append(ev)
 
-        self.ctx = TrialContext(self.robot, self.camera, make(perception), cfg or SGTMConfig(), emit, 1e9,
-                                truth=self.truth)
+        self.ctx = TrialContext(
+            self.robot, self.camera, make(perception), cfg or SGTMConfig(), emit, 1e9, truth=self.truth
+        )
 
     def scene(self):
         """Capture and perceive: (Scene, percept, traces)."""
+
         async def go():
             frame, _ = await self.ctx.observe("perceive")
             percept, mask, traces, _ = scene_inputs(self.ctx.perception, frame)
             return Scene(frame, mask, tuple(e.px for e in percept.endpoints)), percept, traces
+
         return asyncio.run(go())
 
     def run(self, scene, params):

@@ -7,8 +7,14 @@ from server.sgtm.metrics import aggregate, compute, wilson
 
 
 def gt(t, n):
-    return GroundTruth(t=t, after_action=0, knot_type="3_1#4_1" if n == 2 else ("3_1" if n else "0_1"),
-                       n_knots=n, intervals=[], untangled=n == 0)
+    return GroundTruth(
+        t=t,
+        after_action=0,
+        knot_type="3_1#4_1" if n == 2 else ("3_1" if n else "0_1"),
+        n_knots=n,
+        intervals=[],
+        untangled=n == 0,
+    )
 
 
 def test_wilson_matches_the_paper_anchors():
@@ -20,10 +26,16 @@ def test_wilson_matches_the_paper_anchors():
 
 
 def test_trial_metrics_from_events():
-    ev = [gt(0, 2), ActionStarted(t=1, index=0, primitive="reidemeister", params={}), gt(40, 1),
-          ActionStarted(t=41, index=1, primitive="dual_cage_separate", params={}), gt(120, 0),
-          ActionStarted(t=121, index=2, primitive="physical_trace", params={}), gt(300, 0),
-          TrialFinished(t=300, reason="terminated", result={})]
+    ev = [
+        gt(0, 2),
+        ActionStarted(t=1, index=0, primitive="reidemeister", params={}),
+        gt(40, 1),
+        ActionStarted(t=41, index=1, primitive="dual_cage_separate", params={}),
+        gt(120, 0),
+        ActionStarted(t=121, index=2, primitive="physical_trace", params={}),
+        gt(300, 0),
+        TrialFinished(t=300, reason="terminated", result={}),
+    ]
     r = compute(ev, 2, "terminated", wall_s=150.0)
     assert r.untangled and r.terminated and r.termination_correct and not r.false_termination
     assert r.actions == 3 and r.time_to_untangle_s == 120 and r.time_to_terminate_s == 300

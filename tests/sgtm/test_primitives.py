@@ -13,8 +13,10 @@ from tests.sgtm.scenes import Bench, straightened
 def _near_end(percept, world, end: int):
     """The detected endpoint nearest cable end 0 (USB-A) or 1 (micro-USB)."""
     tip = world.cable_points()[0 if end == 0 else -1]
-    return min(range(len(percept.endpoints)),
-               key=lambda i: np.linalg.norm(np.asarray(percept.endpoints[i].point or (9, 9, 9))[:2] - tip[:2]))
+    return min(
+        range(len(percept.endpoints)),
+        key=lambda i: np.linalg.norm(np.asarray(percept.endpoints[i].point or (9, 9, 9))[:2] - tip[:2]),
+    )
 
 
 @pytest.mark.slow
@@ -24,8 +26,9 @@ def test_reidemeister_pulls_the_endpoints_1_2_m_apart_and_keeps_the_knot():
     try:
         scene, percept, traces = b.scene()
         assert len(percept.endpoints) == 2
-        out = b.run(scene, prim.ReidemeisterParams(
-            (percept.endpoints[0].px, percept.endpoints[1].px), (traces[0], traces[1])))
+        out = b.run(
+            scene, prim.ReidemeisterParams((percept.endpoints[0].px, percept.endpoints[1].px), (traces[0], traces[1]))
+        )
         assert out.status is prim.Outcome.OK, out.detail
         # The jaws hold the cable 3 cm in from each plug: the ends themselves are a little further apart.
         assert out.detail["pulled_apart_m"] == pytest.approx(1.18, abs=0.03)

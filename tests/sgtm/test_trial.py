@@ -16,8 +16,9 @@ def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
             cancel.set()
 
     async def go():
-        return await run_sim_trial(TrialSpec(tier=0, seed=2, perception="oracle"), TrialSinks(on_event=on_event),
-                                   cancel=cancel)
+        return await run_sim_trial(
+            TrialSpec(tier=0, seed=2, perception="oracle"), TrialSinks(on_event=on_event), cancel=cancel
+        )
 
     run = asyncio.run(go())
     assert run.result.reason == "cancelled"

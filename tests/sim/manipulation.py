@@ -46,8 +46,15 @@ def distance_to_cable(world: World, point: np.ndarray) -> tuple[float, float]:
     return float(d[k]), k + float(t[k])
 
 
-def cage_slide(world: World, distance: float, pinch_vertex: int = 0, cage_offset: int = 6, step: float = 0.01,
-               speed: float = 0.2, force_limit_n: float | None = None) -> list[tuple[float, float, float]]:
+def cage_slide(
+    world: World,
+    distance: float,
+    pinch_vertex: int = 0,
+    cage_offset: int = 6,
+    step: float = 0.01,
+    speed: float = 0.2,
+    force_limit_n: float | None = None,
+) -> list[tuple[float, float, float]]:
     """Left pinches a vertex, right cages ``cage_offset`` vertices away; both lift; right slides away from left.
 
     The cage moves along the cable toward the side it started on (toward the USB-A end for a negative offset).
@@ -73,16 +80,25 @@ def cage_slide(world: World, distance: float, pinch_vertex: int = 0, cage_offset
     trace = [sample()]
     k_max = round(distance / step)
     for k in range(1, k_max + 1):
-        report = world.move({Arm.RIGHT: np.array([*(start_r + d * distance * k / k_max), yaw])}, speed,
-                            force_limit_n=force_limit_n)
+        report = world.move(
+            {Arm.RIGHT: np.array([*(start_r + d * distance * k / k_max), yaw])}, speed, force_limit_n=force_limit_n
+        )
         trace.append(sample())
         if report.stopped_by_force:
             break
     return trace
 
 
-def shake(world: World, arm: Arm, height: float = 0.7, radius: float = 0.1, angle: float = 1.0,
-          frequency: float = 1.5, cycles: int = 3, max_joint_speed: float = 6.98) -> list[float]:
+def shake(
+    world: World,
+    arm: Arm,
+    height: float = 0.7,
+    radius: float = 0.1,
+    angle: float = 1.0,
+    frequency: float = 1.5,
+    cycles: int = 3,
+    max_joint_speed: float = 6.98,
+) -> list[float]:
     """The paper's shake: lift to ``height`` and swing the grasp point on an arc of ``radius`` about the wrist
     (±angle, i.e. 2 rad peak to peak, at 1.5 Hz, 3 times), clamped to the YuMi wrist speed. Returns lengths."""
     pose = world.gripper_pose(arm)
@@ -128,8 +144,7 @@ def curl_layout(world: World, diameter: float = 0.13) -> tuple[np.ndarray, tuple
     return pts, (s_loop_start / L, s_loop_end / L)
 
 
-def dangle(world: World, s_a: float, s_b: float, height: float = 0.45, gap: float = 0.3,
-           wait: float = 2.0) -> None:
+def dangle(world: World, s_a: float, s_b: float, height: float = 0.45, gap: float = 0.3, wait: float = 2.0) -> None:
     """Pinch two cable points and hold them ``height`` above the table, ``gap`` apart: the cable between hangs."""
     world.grasp(Arm.LEFT, Grip.PINCH, s=s_a)
     world.grasp(Arm.RIGHT, Grip.PINCH, s=s_b)

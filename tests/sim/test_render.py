@@ -67,8 +67,11 @@ def test_sensor_effects_noise_dropout_and_shadows(renderer):
     table = cap.kind == PixelKind.TABLE
     invalid_table = table & (cap.depth == 0)
     assert invalid_table.sum() > 500  # the projector shadow of a 5 mm cable 10 cm up
-    clean = Renderer(sensor=SensorConfig(shadows=False, depth_noise_m=0.0, depth_step_m=0.0,
-                                         min_cos_incidence=0.0, intensity_noise=0.0))
+    clean = Renderer(
+        sensor=SensorConfig(
+            shadows=False, depth_noise_m=0.0, depth_step_m=0.0, min_cos_incidence=0.0, intensity_noise=0.0
+        )
+    )
     cap0 = clean.render_cable(lifted)
     assert np.count_nonzero((cap0.kind == PixelKind.TABLE) & (cap0.depth == 0)) == 0
     # Grazing angles lose depth at the cable's silhouette; noise is of the configured size.
@@ -95,4 +98,3 @@ def test_world_frames_show_the_grippers(renderer):
     # The serpentine from reset lies on the table.
     assert np.count_nonzero(cap.kind == PixelKind.CABLE) > 5000
     assert set(np.unique(cap.kind)) <= {int(k) for k in PixelKind}
-

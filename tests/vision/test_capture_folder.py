@@ -32,13 +32,16 @@ def test_round_trip(folder):
     assert not list(path.glob(".*.tmp"))  # atomic writes leave no temporaries
 
 
-@pytest.mark.parametrize(("name", "content", "message"), [
-    ("depth.npy", None, "depth.npy: missing"),
-    ("gray.png", b"not a png", "gray.png: not a readable image"),
-    ("points.npy", b"garbage", "points.npy: unreadable"),
-    ("camera.json", b"{not json", "camera.json: invalid JSON"),
-    ("camera.json", b'{"intrinsics": {}}', "camera.json: missing or bad field"),
-])
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("depth.npy", None, "depth.npy: missing"),
+        ("gray.png", b"not a png", "gray.png: not a readable image"),
+        ("points.npy", b"garbage", "points.npy: unreadable"),
+        ("camera.json", b"{not json", "camera.json: invalid JSON"),
+        ("camera.json", b'{"intrinsics": {}}', "camera.json: missing or bad field"),
+    ],
+)
 def test_broken_files_are_named(folder, name, content, message):
     path, _ = folder
     if content is None:

@@ -18,12 +18,15 @@ def _ends(view) -> list[Keypoint]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("kind", "knot", "seed", "expected"), [
-    ("knot", "figure8", 0, StopDecision.KNOT),
-    ("knot", "overhand", 0, StopDecision.KNOT),
-    ("straight", None, 1, StopDecision.STRAIGHT),
-    ("endpoint", None, 2, StopDecision.ENDPOINT),
-])
+@pytest.mark.parametrize(
+    ("kind", "knot", "seed", "expected"),
+    [
+        ("knot", "figure8", 0, StopDecision.KNOT),
+        ("knot", "overhand", 0, StopDecision.KNOT),
+        ("straight", None, 1, StopDecision.STRAIGHT),
+        ("endpoint", None, 2, StopDecision.ENDPOINT),
+    ],
+)
 def test_stop_condition_on_dangled_views(renderer, kind, knot, seed, expected):
     view = tracing_views.build(kind, seed, knot=knot)
     assert view.gripper[2] == pytest.approx(0.45, abs=0.01)

@@ -17,9 +17,19 @@ from websockets.asyncio.client import connect
 from server.viz.live import LiveScene, VizHub
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
-CAMERA = msgspec.msgpack.encode(_messages.ViewerCameraMessage(
-    wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 1.0), fov=1.0, near=0.01, far=10.0, image_height=480,
-    image_width=640, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0)).as_serializable_dict())
+CAMERA = msgspec.msgpack.encode(
+    _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(0.0, 0.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=10.0,
+        image_height=480,
+        image_width=640,
+        look_at=(0.0, 0.0, 0.0),
+        up_direction=(0.0, 0.0, 1.0),
+    ).as_serializable_dict()
+)
 
 
 def _listening_addresses(port: int) -> set[str]:
@@ -36,16 +46,31 @@ def _listening_addresses(port: int) -> set[str]:
 def _update(t: float) -> dict:
     rng = np.random.default_rng(0)
     cable = np.column_stack([np.linspace(0.3, 0.6, 40), np.zeros(40), np.full(40, 0.005)]).astype(np.float32)
-    return {"t": t, "type": "perceived",
-            "cloud": (rng.uniform(0, 0.5, (2000, 3)).astype(np.float32), np.full((2000, 3), 120, np.uint8)),
-            "cable": cable,
-            "detections": {"endpoints": [[0.3, 0.0, 0.005]], "traces": [cable[:10].tolist()],
-                           "knots": [{"center": [0.45, 0.0, 0.01], "size": [0.05, 0.05, 0.02], "class": "overhand",
-                                      "score": 0.9, "pull_points": [[0.44, 0.0, 0.01]]}]},
-            "crop": {"corners_m": [[0.1 * (i & 4), 0.1 * (i & 2), 0.1 * (i & 1)] for i in range(8)],
-                     "decision": "straight"},
-            "grippers": {"left": {"position": [0.4, 0.2, 0.1], "wxyz": [0, 1, 0, 0], "grip": "cage", "holding": True}},
-            "primitive": "physical_trace"}
+    return {
+        "t": t,
+        "type": "perceived",
+        "cloud": (rng.uniform(0, 0.5, (2000, 3)).astype(np.float32), np.full((2000, 3), 120, np.uint8)),
+        "cable": cable,
+        "detections": {
+            "endpoints": [[0.3, 0.0, 0.005]],
+            "traces": [cable[:10].tolist()],
+            "knots": [
+                {
+                    "center": [0.45, 0.0, 0.01],
+                    "size": [0.05, 0.05, 0.02],
+                    "class": "overhand",
+                    "score": 0.9,
+                    "pull_points": [[0.44, 0.0, 0.01]],
+                }
+            ],
+        },
+        "crop": {
+            "corners_m": [[0.1 * (i & 4), 0.1 * (i & 2), 0.1 * (i & 1)] for i in range(8)],
+            "decision": "straight",
+        },
+        "grippers": {"left": {"position": [0.4, 0.2, 0.1], "wxyz": [0, 1, 0, 0], "grip": "cage", "holding": True}},
+        "primitive": "physical_trace",
+    }
 
 
 async def _wait(pred, timeout: float = 10.0) -> None:
@@ -94,8 +119,11 @@ async def test_a_client_of_another_viser_version_is_refused() -> None:
 def test_the_share_button_is_hidden() -> None:
     scene = LiveScene(9)
     try:
-        theme = [m for m in scene.server._websock_server._broadcast_buffer.message_from_id.values()
-                 if isinstance(m, _messages.ThemeConfigurationMessage)]
+        theme = [
+            m
+            for m in scene.server._websock_server._broadcast_buffer.message_from_id.values()
+            if isinstance(m, _messages.ThemeConfigurationMessage)
+        ]
         assert theme and theme[-1].show_share_button is False
     finally:
         scene.close(None)

@@ -14,9 +14,11 @@ def test_a_share_request_is_dropped_and_a_camera_update_passes() -> None:
     assert not allowed(share) and not allowed(stop_share)
     assert allowed(camera)
 
+
 def test_the_blocked_names_are_viser_message_types() -> None:
     """If viser renames them, this fails rather than letting the new name through unnoticed."""
     assert hasattr(_messages, "ShareUrlRequest") and hasattr(_messages, "ShareUrlDisconnect")
+
 
 def test_garbage_is_dropped() -> None:
     assert not allowed(b"\xff\x00not msgpack")

@@ -34,8 +34,13 @@ async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
     assert up["grippers"]["left"]["grip"] in ("open", "cage", "pinch")
 
     percept = make("classical").perceive(frame_of(obs, None))
-    ev = Perceived(frame_id=obs.frame_id, endpoints=[e.to_dict() for e in percept.endpoints],
-                   knots=[k.to_dict() for k in percept.knots], compute_s=0.1, t=1.6)
+    ev = Perceived(
+        frame_id=obs.frame_id,
+        endpoints=[e.to_dict() for e in percept.endpoints],
+        knots=[k.to_dict() for k in percept.knots],
+        compute_s=0.1,
+        t=1.6,
+    )
     det = (await feed.update(ev.model_dump(mode="json"), None, state, truth))["detections"]
     assert len(det["endpoints"]) == len(percept.endpoints) >= 1
     ends = np.array([truth[0], truth[-1]])
@@ -48,9 +53,18 @@ async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
 async def test_a_stop_check_carries_its_crop(session) -> None:
     feed = SceneFeed()
     corners = [[0.1 * (i & 4), 0.1 * (i & 2), 0.1 * (i & 1)] for i in range(8)]
-    up = await feed.update(StopChecked(frame_id=0, segment=1, remaining_m=1.0, result={"decision": "knot"},
-                                       compute_s=0.01, crop={"corners_m": corners, "corners_px": []}
-                                       ).model_dump(mode="json"), None, await session.robot.state())
+    up = await feed.update(
+        StopChecked(
+            frame_id=0,
+            segment=1,
+            remaining_m=1.0,
+            result={"decision": "knot"},
+            compute_s=0.01,
+            crop={"corners_m": corners, "corners_px": []},
+        ).model_dump(mode="json"),
+        None,
+        await session.robot.state(),
+    )
     assert up["crop"] == {"corners_m": corners, "decision": "knot"}
     assert "cable" not in up  # no ground truth: hardware
 

@@ -21,8 +21,15 @@ _DUMMY_HASH = "scrypt$16384$8$1$AAAAAAAAAAAAAAAAAAAAAA$" + "A" * 43
 
 
 def _me(user: User, via: str, csrf: str | None = None) -> MeOut:
-    return MeOut(id=user.id, username=user.username, role=user.role, active=user.active,
-                 created_at=user.created_at, auth=via, csrf_token=csrf)
+    return MeOut(
+        id=user.id,
+        username=user.username,
+        role=user.role,
+        active=user.active,
+        created_at=user.created_at,
+        auth=via,
+        csrf_token=csrf,
+    )
 
 
 @router.post("/auth/login", response_model=MeOut, summary="Start a cookie session")
@@ -31,8 +38,9 @@ async def login(body: Login, request: Request, response: Response, s: Db) -> MeO
     client = request.client.host if request.client else "?"
     wait = svc.throttle.begin(body.username, client)
     if wait > 0:
-        raise HTTPException(429, f"too many failed logins; try again in {int(wait) + 1} s",
-                            headers={"Retry-After": str(int(wait) + 1)})
+        raise HTTPException(
+            429, f"too many failed logins; try again in {int(wait) + 1} s", headers={"Retry-After": str(int(wait) + 1)}
+        )
     user = await s.scalar(select(User).where(User.username == body.username))
     ok = await hashing(verify_password, body.password, user.password_hash if user else _DUMMY_HASH)
     if user is None or not ok or not user.active:
@@ -40,14 +48,19 @@ async def login(body: Login, request: Request, response: Response, s: Db) -> MeO
     svc.throttle.succeeded(body.username, client)
     token, csrf = secrets.token_urlsafe(32), secrets.token_urlsafe(24)
     ttl = timedelta(hours=svc.settings.session_ttl_h)
-    s.add(UserSession(user_id=user.id, token_hash=hash_token(token), csrf_hash=hash_token(csrf),
-                      expires_at=utcnow() + ttl))
+    s.add(
+        UserSession(
+            user_id=user.id, token_hash=hash_token(token), csrf_hash=hash_token(csrf), expires_at=utcnow() + ttl
+        )
+    )
     await s.commit()
     secure = svc.settings.cookie_secure
-    response.set_cookie(SESSION_COOKIE, token, max_age=int(ttl.total_seconds()), httponly=True, samesite="lax",
-                        secure=secure, path="/")
-    response.set_cookie(CSRF_COOKIE, csrf, max_age=int(ttl.total_seconds()), httponly=False, samesite="lax",
-                        secure=secure, path="/")
+    response.set_cookie(
+        SESSION_COOKIE, token, max_age=int(ttl.total_seconds()), httponly=True, samesite="lax", secure=secure, path="/"
+    )
+    response.set_cookie(
+        CSRF_COOKIE, csrf, max_age=int(ttl.total_seconds()), httponly=False, samesite="lax", secure=secure, path="/"
+    )
     return _me(user, "session", csrf)
 
 
@@ -55,8 +68,9 @@ async def login(body: Login, request: Request, response: Response, s: Db) -> MeO
 async def logout(p: Viewer, request: Request, response: Response, s: Db) -> Response:
     cookie = request.cookies.get(SESSION_COOKIE)
     if cookie:
-        await s.execute(update(UserSession).where(UserSession.token_hash == hash_token(cookie))
-                        .values(revoked_at=utcnow()))
+        await s.execute(
+            update(UserSession).where(UserSession.token_hash == hash_token(cookie)).values(revoked_at=utcnow())
+        )
         await s.commit()
         services(request).credentials.clear()
     out = Response(status_code=204)
@@ -71,8 +85,17 @@ async def me(p: Viewer) -> MeOut:
 
 
 def _token_out(t: ApiToken, cls=TokenOut, **extra) -> TokenOut:
-    return cls(id=t.id, name=t.name, prefix=t.prefix, role=t.role or t.user.role, created_at=t.created_at,
-               expires_at=t.expires_at, last_used_at=t.last_used_at, revoked=t.revoked_at is not None, **extra)
+    return cls(
+        id=t.id,
+        name=t.name,
+        prefix=t.prefix,
+        role=t.role or t.user.role,
+        created_at=t.created_at,
+        expires_at=t.expires_at,
+        last_used_at=t.last_used_at,
+        revoked=t.revoked_at is not None,
+        **extra,
+    )
 
 
 @router.post("/tokens", response_model=TokenCreated, status_code=201, summary="Create an API token (shown once)")
@@ -82,8 +105,14 @@ async def create_token(body: TokenCreate, p: Viewer, s: Db) -> TokenCreated:
         raise HTTPException(403, f"a token cannot have more than your role ({p.role.value})")
     role = body.role if body.role is not None else (p.role if p.via == "token" else None)
     raw = new_token()
-    tok = ApiToken(user_id=p.id, name=body.name, prefix=raw[:12], token_hash=hash_token(raw), role=role,
-                   expires_at=utcnow() + timedelta(days=body.expires_in_days) if body.expires_in_days else None)
+    tok = ApiToken(
+        user_id=p.id,
+        name=body.name,
+        prefix=raw[:12],
+        token_hash=hash_token(raw),
+        role=role,
+        expires_at=utcnow() + timedelta(days=body.expires_in_days) if body.expires_in_days else None,
+    )
     s.add(tok)
     await s.commit()
     await s.refresh(tok, ["user"])

@@ -20,14 +20,29 @@ MAX_BATCH_TRIALS = 300
 
 
 async def _out(s, batch: Batch) -> BatchOut:
-    rows = (await s.execute(select(Trial.id, Job.status).join(Job, Trial.job_id == Job.id)
-                            .where(Trial.batch_id == batch.id).order_by(Trial.id))).all()
+    rows = (
+        await s.execute(
+            select(Trial.id, Job.status)
+            .join(Job, Trial.job_id == Job.id)
+            .where(Trial.batch_id == batch.id)
+            .order_by(Trial.id)
+        )
+    ).all()
     counts = Counter(st.value for _, st in rows)
-    progress = {"total": len(rows), "finished": sum(JobStatus(k).finished * v for k, v in counts.items()),
-                **{st.value: counts.get(st.value, 0) for st in JobStatus}}
+    progress = {
+        "total": len(rows),
+        "finished": sum(JobStatus(k).finished * v for k, v in counts.items()),
+        **{st.value: counts.get(st.value, 0) for st in JobStatus},
+    }
     tab = await scored_rows(s, TrialFilters(batch=batch.id))
-    return BatchOut(id=batch.id, params=batch.params, created_at=batch.created_at, progress=progress,
-                    trial_ids=[i for i, _ in rows], tables=tables(tab))
+    return BatchOut(
+        id=batch.id,
+        params=batch.params,
+        created_at=batch.created_at,
+        progress=progress,
+        trial_ids=[i for i, _ in rows],
+        tables=tables(tab),
+    )
 
 
 @router.post("", response_model=BatchOut, status_code=201, summary="Queue the paper's protocol on the simulator")
@@ -40,8 +55,15 @@ async def create_batch(body: BatchCreate, request: Request, p: Operator, s: Db) 
     s.add(batch)
     await s.flush()
     for spec in specs:
-        s.add(new_trial(svc.settings, {**spec.to_dict(), "backend": "sim"}, user_id=p.id, batch_id=batch.id,
-                        priority=svc.settings.batch_priority))
+        s.add(
+            new_trial(
+                svc.settings,
+                {**spec.to_dict(), "backend": "sim"},
+                user_id=p.id,
+                batch_id=batch.id,
+                priority=svc.settings.batch_priority,
+            )
+        )
     await s.commit()
     if svc.runner is not None:
         svc.runner.wake()

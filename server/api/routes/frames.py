@@ -42,14 +42,25 @@ def _urls(trial_id: int, n: int) -> dict[str, str]:
 async def list_frames(trial_id: IdPath, p: Viewer, s: Db) -> list[FrameOut]:
     await get_trial(s, trial_id)
     rows = (await s.scalars(select(FrameRecord).where(FrameRecord.trial_id == trial_id).order_by(FrameRecord.n))).all()
-    return [FrameOut(n=f.n, attempt=f.attempt, frame_id=f.frame_id, purpose=f.purpose, t=f.t,
-                     urls=_urls(trial_id, f.n)) for f in rows]
+    return [
+        FrameOut(n=f.n, attempt=f.attempt, frame_id=f.frame_id, purpose=f.purpose, t=f.t, urls=_urls(trial_id, f.n))
+        for f in rows
+    ]
 
 
-@router.get("/{trial_id}/frames/{n}/{kind}", response_class=Response,
-            responses={200: {"content": {"image/png": {}, "application/octet-stream": {}}}})
-async def frame_file(trial_id: IdPath, n: Annotated[int, PathParam(ge=0, le=MAX_INT)], kind: FrameKind,
-                     request: Request, p: Viewer, s: Db) -> Response:
+@router.get(
+    "/{trial_id}/frames/{n}/{kind}",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}, "application/octet-stream": {}}}},
+)
+async def frame_file(
+    trial_id: IdPath,
+    n: Annotated[int, PathParam(ge=0, le=MAX_INT)],
+    kind: FrameKind,
+    request: Request,
+    p: Viewer,
+    s: Db,
+) -> Response:
     await get_trial(s, trial_id)
     f = await s.scalar(select(FrameRecord).where(FrameRecord.trial_id == trial_id, FrameRecord.n == n))
     if f is None:
@@ -61,18 +72,31 @@ async def frame_file(trial_id: IdPath, n: Annotated[int, PathParam(ge=0, le=MAX_
     if kind == FrameKind.DEPTH:
         return _file(depth, "image/png")
     if kind == FrameKind.OVERLAY:
-        events = (await s.scalars(select(EventRecord).where(
-            EventRecord.trial_id == trial_id, EventRecord.attempt == f.attempt,
-            EventRecord.type.in_(("perceived", "stop_checked"))).order_by(EventRecord.id))).all()
-        perceived = next((e.payload for e in events if e.type == "perceived"
-                          and e.payload.get("frame_id") == f.frame_id), None)
-        stop = next((e.payload for e in events if e.type == "stop_checked"
-                     and e.payload.get("frame_id") == f.frame_id), None)
+        events = (
+            await s.scalars(
+                select(EventRecord)
+                .where(
+                    EventRecord.trial_id == trial_id,
+                    EventRecord.attempt == f.attempt,
+                    EventRecord.type.in_(("perceived", "stop_checked")),
+                )
+                .order_by(EventRecord.id)
+            )
+        ).all()
+        perceived = next(
+            (e.payload for e in events if e.type == "perceived" and e.payload.get("frame_id") == f.frame_id), None
+        )
+        stop = next(
+            (e.payload for e in events if e.type == "stop_checked" and e.payload.get("frame_id") == f.frame_id), None
+        )
         png = await _offload(_overlay_png, gray, perceived, stop)
         return Response(png, media_type="image/png")
     body = await _offload(_points_npy, depth, gray.parent.parent / "camera.json")
-    return Response(body, media_type="application/octet-stream",
-                    headers={"Content-Disposition": f'attachment; filename="trial{trial_id}_frame{n}_points.npy"'})
+    return Response(
+        body,
+        media_type="application/octet-stream",
+        headers={"Content-Disposition": f'attachment; filename="trial{trial_id}_frame{n}_points.npy"'},
+    )
 
 
 def _file(path: Path, media: str) -> FileResponse:
@@ -85,8 +109,9 @@ async def _offload(fn, *args):
     try:
         return await asyncio.to_thread(fn, *args)
     except FileNotFoundError as e:
-        raise HTTPException(410, f"a file this frame needs is no longer on disk: {Path(str(e.filename)).name}"
-                            ) from None
+        raise HTTPException(
+            410, f"a file this frame needs is no longer on disk: {Path(str(e.filename)).name}"
+        ) from None
 
 
 def _overlay_png(gray_path: Path, perceived: dict | None, stop: dict | None) -> bytes:

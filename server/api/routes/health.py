@@ -22,20 +22,37 @@ async def health(request: Request) -> JSONResponse:
         t0 = time.perf_counter()
         async with svc.sm() as s:
             await s.execute(text("SELECT 1"))
-            counts = dict((await s.execute(select(Job.status, func.count()).where(
-                Job.status.in_((JobStatus.QUEUED, JobStatus.RUNNING))).group_by(Job.status))).all())
-        out["database"] = {"ok": True, "dialect": svc.engine.dialect.name,
-                           "latency_ms": round((time.perf_counter() - t0) * 1000, 2)}
+            counts = dict(
+                (
+                    await s.execute(
+                        select(Job.status, func.count())
+                        .where(Job.status.in_((JobStatus.QUEUED, JobStatus.RUNNING)))
+                        .group_by(Job.status)
+                    )
+                ).all()
+            )
+        out["database"] = {
+            "ok": True,
+            "dialect": svc.engine.dialect.name,
+            "latency_ms": round((time.perf_counter() - t0) * 1000, 2),
+        }
         out["queue"] = {"queued": counts.get(JobStatus.QUEUED, 0), "running": counts.get(JobStatus.RUNNING, 0)}
     except Exception as e:  # health must answer even when the database does not
         out["status"] = "degraded"
         out["database"] = {"ok": False, "error": type(e).__name__}
     r = svc.runner
-    out["runner"] = {"enabled": r is not None, "running": bool(r and r.started),
-                     "active_jobs": len(r.running) if r else 0, "sim_workers": svc.settings.workers,
-                     "worker_id": r.worker_id if r else None}
+    out["runner"] = {
+        "enabled": r is not None,
+        "running": bool(r and r.started),
+        "active_jobs": len(r.running) if r else 0,
+        "sim_workers": svc.settings.workers,
+        "worker_id": r.worker_id if r else None,
+    }
     if r is not None and not r.started:
         out["status"] = "degraded"
-    out["backend"] = {"default": svc.settings.backend, "robot_attached": svc.settings.backend == "robot",
-                      "simulator": True}
+    out["backend"] = {
+        "default": svc.settings.backend,
+        "robot_attached": svc.settings.backend == "robot",
+        "simulator": True,
+    }
     return JSONResponse(out, status_code=200 if out["status"] == "ok" else 503)

@@ -66,10 +66,18 @@ async def login_redirect(request: Request, _exc: Exception | None = None) -> Res
 
 
 def _render(request: Request, name: str, me: Principal | None, status_code: int = 200, **ctx: Any) -> HTMLResponse:
-    return templates.TemplateResponse(request, name, {
-        "me": me, "can_operate": bool(me and me.role.allows(Role.OPERATOR)),
-        "is_admin": bool(me and me.role.allows(Role.ADMIN)), **ctx}, status_code=status_code,
-        headers={"Cache-Control": "no-store", **FRAMING})
+    return templates.TemplateResponse(
+        request,
+        name,
+        {
+            "me": me,
+            "can_operate": bool(me and me.role.allows(Role.OPERATOR)),
+            "is_admin": bool(me and me.role.allows(Role.ADMIN)),
+            **ctx,
+        },
+        status_code=status_code,
+        headers={"Cache-Control": "no-store", **FRAMING},
+    )
 
 
 @router.get("/")
@@ -86,16 +94,30 @@ async def login_page(request: Request, next: Annotated[str, Query(max_length=200
 @router.post("/login")
 async def login_without_script(request: Request) -> Response:
     """Signing in needs the page's script; a form sent without it lands here (never as a URL with the password)."""
-    return _render(request, "error.html", None, status_code=400, title="Sign-in needs JavaScript",
-                   message="The login form sends your password with JavaScript. Enable it and reload the page.")
+    return _render(
+        request,
+        "error.html",
+        None,
+        status_code=400,
+        title="Sign-in needs JavaScript",
+        message="The login form sends your password with JavaScript. Enable it and reload the page.",
+    )
 
 
 # ---------------------------------------------------------------------- trials list
 class _Filters:
     """The trials list's filters from the query string; unknown values mean "any" rather than an error page."""
 
-    def __init__(self, status: str | None, tier: int | None, policy: str | None, perception: str | None,
-                 backend: str | None, batch: int | None, page: int) -> None:
+    def __init__(
+        self,
+        status: str | None,
+        tier: int | None,
+        policy: str | None,
+        perception: str | None,
+        backend: str | None,
+        batch: int | None,
+        page: int,
+    ) -> None:
         self.status = status if status in STATUSES else None
         self.tier = tier
         self.policy = policy if policy in POLICIES else None
@@ -105,14 +127,26 @@ class _Filters:
         self.page = page
 
     def query(self, **override: Any) -> str:
-        d = {"status": self.status, "tier": self.tier, "policy": self.policy, "perception": self.perception,
-             "backend": self.backend, "batch": self.batch, "page": self.page, **override}
+        d = {
+            "status": self.status,
+            "tier": self.tier,
+            "policy": self.policy,
+            "perception": self.perception,
+            "backend": self.backend,
+            "batch": self.batch,
+            "page": self.page,
+            **override,
+        }
         return urlencode({k: v for k, v in d.items() if v is not None and not (k == "page" and v == 1)})
 
 
 async def _trial_rows(s, f: _Filters) -> tuple[list, int]:
-    rows, total = await page_of_trials(s, TrialFilters(f.status, f.tier, f.policy, f.perception, f.backend, f.batch),
-                                   PAGE_SIZE, (f.page - 1) * PAGE_SIZE)
+    rows, total = await page_of_trials(
+        s,
+        TrialFilters(f.status, f.tier, f.policy, f.perception, f.backend, f.batch),
+        PAGE_SIZE,
+        (f.page - 1) * PAGE_SIZE,
+    )
     modes = await modes_for(s, [t.id for t in rows])
     return [trial_out(t, modes[t.id]) for t in rows], total
 
@@ -123,27 +157,58 @@ def _tier(value: str | None) -> int | None:
 
 
 @router.get("/trials")
-async def trials_page(request: Request, me: PageUser, status: str | None = None,
-                      tier: Annotated[str | None, Query(max_length=8)] = None, policy: str | None = None,
-                      perception: str | None = None, backend: str | None = None,
-                      batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,  # from a batch's link
-                      page: Annotated[int, Query(ge=1, le=MAX_INT // PAGE_SIZE)] = 1) -> Response:
+async def trials_page(
+    request: Request,
+    me: PageUser,
+    status: str | None = None,
+    tier: Annotated[str | None, Query(max_length=8)] = None,
+    policy: str | None = None,
+    perception: str | None = None,
+    backend: str | None = None,
+    batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,  # from a batch's link
+    page: Annotated[int, Query(ge=1, le=MAX_INT // PAGE_SIZE)] = 1,
+) -> Response:
     f = _Filters(status or None, _tier(tier), policy or None, perception or None, backend or None, batch, page)
     async with services(request).sm() as s:
         rows, total = await _trial_rows(s, f)
     name = "_trial_table.html" if request.headers.get("HX-Request") else "trials.html"
-    return _render(request, name, me, trials=rows, total=total, f=f, pages=max(1, -(-total // PAGE_SIZE)),
-                   statuses=STATUSES, policies=sorted(POLICIES), backends=sorted(BACKENDS))
+    return _render(
+        request,
+        name,
+        me,
+        trials=rows,
+        total=total,
+        f=f,
+        pages=max(1, -(-total // PAGE_SIZE)),
+        statuses=STATUSES,
+        policies=sorted(POLICIES),
+        backends=sorted(BACKENDS),
+    )
 
 
 @router.get("/trials/new")
 async def launch_page(request: Request, me: PageUser) -> Response:
     if not me.role.allows(Role.OPERATOR):
-        return _render(request, "error.html", me, status_code=403, title="Launching needs the operator role",
-                       message=f"You are signed in as a {me.role.value}. Ask an admin for the operator role.")
-    return _render(request, "launch.html", me, policies=sorted(POLICIES), backends=sorted(BACKENDS), knots=list(Knot),
-                   tightness=list(Tightness), positions=list(Position), separations=list(Separation),
-                   default_backend=services(request).settings.backend)
+        return _render(
+            request,
+            "error.html",
+            me,
+            status_code=403,
+            title="Launching needs the operator role",
+            message=f"You are signed in as a {me.role.value}. Ask an admin for the operator role.",
+        )
+    return _render(
+        request,
+        "launch.html",
+        me,
+        policies=sorted(POLICIES),
+        backends=sorted(BACKENDS),
+        knots=list(Knot),
+        tightness=list(Tightness),
+        positions=list(Position),
+        separations=list(Separation),
+        default_backend=services(request).settings.backend,
+    )
 
 
 @router.get("/trials/{trial_id}")
@@ -151,16 +216,40 @@ async def trial_page(request: Request, me: PageUser, trial_id: int) -> Response:
     async with services(request).sm() as s:
         t = await s.get(Trial, trial_id) if 1 <= trial_id <= MAX_INT else None
         if t is None:
-            return _render(request, "error.html", me, status_code=404, title="No such trial",
-                           message=f"There is no trial {trial_id}.")
+            return _render(
+                request,
+                "error.html",
+                me,
+                status_code=404,
+                title="No such trial",
+                message=f"There is no trial {trial_id}.",
+            )
         out = trial_out(t, (await modes_for(s, [t.id]))[t.id])
-        failures = [failure_out(r) for r in (await s.scalars(
-            select(FailureRecord).where(FailureRecord.trial_id == trial_id).order_by(FailureRecord.id))).all()]
+        failures = [
+            failure_out(r)
+            for r in (
+                await s.scalars(
+                    select(FailureRecord).where(FailureRecord.trial_id == trial_id).order_by(FailureRecord.id)
+                )
+            ).all()
+        ]
         n_frames = await s.scalar(select(func.count()).select_from(FrameRecord).where(FrameRecord.trial_id == trial_id))
-    boot = {"trial": out.model_dump(mode="json"), "failures": [f.model_dump(mode="json") for f in failures],
-            "canOperate": me.role.allows(Role.OPERATOR), "me": me.user.username}
-    return _render(request, "trial.html", me, t=out, failures=failures, n_frames=n_frames,
-                   boot=_script_json(boot), modes=FAILURE_MODES)
+    boot = {
+        "trial": out.model_dump(mode="json"),
+        "failures": [f.model_dump(mode="json") for f in failures],
+        "canOperate": me.role.allows(Role.OPERATOR),
+        "me": me.user.username,
+    }
+    return _render(
+        request,
+        "trial.html",
+        me,
+        t=out,
+        failures=failures,
+        n_frames=n_frames,
+        boot=_script_json(boot),
+        modes=FAILURE_MODES,
+    )
 
 
 def _script_json(data: Any) -> str:
@@ -169,14 +258,25 @@ def _script_json(data: Any) -> str:
 
 
 @router.get("/metrics")
-async def metrics_page(request: Request, me: PageUser, policy: str | None = None, perception: str | None = None,
-                       backend: str | None = None) -> Response:
+async def metrics_page(
+    request: Request, me: PageUser, policy: str | None = None, perception: str | None = None, backend: str | None = None
+) -> Response:
     policy = policy if policy in POLICIES else None
     perception = perception if perception in BACKENDS else None
     backend = backend if backend in ("sim", "robot") else None
     async with services(request).sm() as s:
         rows = await scored_rows(s, TrialFilters(policy=policy, perception=perception, backend=backend))
     tabs = tables(rows)
-    return _render(request, "metrics.html", me, n=len(rows), tables=[metrics_view.table(t, tabs) for t in (0, 1, 2)],
-                   charts=metrics_view.charts_of(tabs, rows), policy=policy, perception=perception, backend=backend,
-                   policies=sorted(POLICIES), backends=sorted(BACKENDS))
+    return _render(
+        request,
+        "metrics.html",
+        me,
+        n=len(rows),
+        tables=[metrics_view.table(t, tabs) for t in (0, 1, 2)],
+        charts=metrics_view.charts_of(tabs, rows),
+        policy=policy,
+        perception=perception,
+        backend=backend,
+        policies=sorted(POLICIES),
+        backends=sorted(BACKENDS),
+    )

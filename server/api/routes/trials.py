@@ -39,12 +39,15 @@ async def create_trial(body: TrialCreate, request: Request, p: Operator, s: Db) 
 
 
 @router.get("", response_model=TrialPage, summary="List trials, newest first")
-async def list_trials(request: Request, p: Viewer,
-                      status: Annotated[str | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
-                      tier: Annotated[int | None, Query(ge=0, le=2)] = None,
-                      batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,
-                      limit: Annotated[int, Query(ge=1, le=500)] = 50,
-                      offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0) -> Response:
+async def list_trials(
+    request: Request,
+    p: Viewer,
+    status: Annotated[str | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
+    tier: Annotated[int | None, Query(ge=0, le=2)] = None,
+    batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
+) -> Response:
     try:
         f = TrialFilters(status=status, tier=tier, batch=batch)
     except ValueError as e:
@@ -62,8 +65,11 @@ async def list_trials(request: Request, p: Viewer,
 async def _trial_page(s, f: TrialFilters, limit: int, offset: int) -> bytes:
     rows, total = await page_of_trials(s, f, limit, offset)
     modes = await modes_for(s, [t.id for t in rows])
-    return TrialPage(items=[trial_out(t, modes[t.id]) for t in rows], total=total or 0, limit=limit,
-                     offset=offset).model_dump_json().encode()
+    return (
+        TrialPage(items=[trial_out(t, modes[t.id]) for t in rows], total=total or 0, limit=limit, offset=offset)
+        .model_dump_json()
+        .encode()
+    )
 
 
 @router.get("/{trial_id}", response_model=TrialOut)
@@ -72,8 +78,11 @@ async def read_trial(trial_id: IdPath, p: Viewer, s: Db) -> TrialOut:
     return trial_out(t, (await modes_for(s, [t.id]))[t.id])
 
 
-@router.post("/{trial_id}/cancel", response_model=TrialOut, summary="Cancel: queued at once, running at the "
-             "next safe point (the robot performs its safe stop)")
+@router.post(
+    "/{trial_id}/cancel",
+    response_model=TrialOut,
+    summary="Cancel: queued at once, running at the next safe point (the robot performs its safe stop)",
+)
 async def cancel_trial(trial_id: IdPath, request: Request, p: Operator, s: Db) -> TrialOut:
     t = await get_trial(s, trial_id)
     if t.job.status.finished:
@@ -90,22 +99,30 @@ async def cancel_trial(trial_id: IdPath, request: Request, p: Operator, s: Db) -
 
 # ---------------------------------------------------------------------- events
 def _event_out(e: EventRecord) -> EventOut:
-    return EventOut(id=e.id, attempt=e.attempt, seq=e.seq, type=e.type, t=e.t, payload=e.payload,
-                    created_at=e.created_at)
+    return EventOut(
+        id=e.id, attempt=e.attempt, seq=e.seq, type=e.type, t=e.t, payload=e.payload, created_at=e.created_at
+    )
 
 
 def _sse(e: EventRecord) -> bytes:
     return format_sse_event(data_str=_event_out(e).model_dump_json(), event=e.type, id=str(e.id))
 
 
-@router.get("/{trial_id}/events", response_model=list[EventOut],
-            summary="The trial's events: JSON, or server-sent events with Accept: text/event-stream",
-            responses={200: {"content": {"text/event-stream": {}}}})
-async def trial_events(trial_id: IdPath, request: Request, p: Viewer,
-                       after: Annotated[int, Query(ge=0, le=MAX_INT, description="only events with id > after")] = 0,
-                       type: Annotated[str | None, Query(pattern=r"^[a-z_]{1,32}$")] = None,
-                       limit: Annotated[int, Query(ge=1, le=10000)] = 1000,
-                       last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None):
+@router.get(
+    "/{trial_id}/events",
+    response_model=list[EventOut],
+    summary="The trial's events: JSON, or server-sent events with Accept: text/event-stream",
+    responses={200: {"content": {"text/event-stream": {}}}},
+)
+async def trial_events(
+    trial_id: IdPath,
+    request: Request,
+    p: Viewer,
+    after: Annotated[int, Query(ge=0, le=MAX_INT, description="only events with id > after")] = 0,
+    type: Annotated[str | None, Query(pattern=r"^[a-z_]{1,32}$")] = None,
+    limit: Annotated[int, Query(ge=1, le=10000)] = 1000,
+    last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
+):
     # No request-scoped session here: a stream lives as long as the trial and must not hold a connection.
     svc = services(request)
     if last_event_id is not None:
@@ -120,8 +137,11 @@ async def trial_events(trial_id: IdPath, request: Request, p: Viewer,
                 q = q.where(EventRecord.type == type)
             rows = (await s.scalars(q.order_by(EventRecord.id).limit(limit))).all()
             return [_event_out(e) for e in rows]
-    return StreamingResponse(_stream(request, trial_id, after, type), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+    return StreamingResponse(
+        _stream(request, trial_id, after, type),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+    )
 
 
 async def _stream(request: Request, trial_id: int, after: int, type_: str | None) -> AsyncIterator[bytes]:
@@ -155,8 +175,9 @@ async def _stream(request: Request, trial_id: int, after: int, type_: str | None
             last_sent = loop.time()
             continue
         if status is None or status.finished:
-            yield format_sse_event(event="end", data_str=json.dumps({"status": status.value if status else None}),
-                                   id=str(after))
+            yield format_sse_event(
+                event="end", data_str=json.dumps({"status": status.value if status else None}), id=str(after)
+            )
             return
         if await request.is_disconnected():
             return
@@ -170,13 +191,18 @@ async def _stream(request: Request, trial_id: int, after: int, type_: str | None
 @router.get("/{trial_id}/failures", response_model=list[FailureOut])
 async def list_failures(trial_id: IdPath, p: Viewer, s: Db) -> list[FailureOut]:
     await get_trial(s, trial_id)
-    rows = (await s.scalars(select(FailureRecord).where(FailureRecord.trial_id == trial_id)
-                            .order_by(FailureRecord.id))).all()
+    rows = (
+        await s.scalars(select(FailureRecord).where(FailureRecord.trial_id == trial_id).order_by(FailureRecord.id))
+    ).all()
     return [failure_out(r) for r in rows]
 
 
-@router.post("/{trial_id}/failures", response_model=FailureOut, status_code=201,
-             summary="Log a failure mode A–F (optionally confirming or overriding an automatic record)")
+@router.post(
+    "/{trial_id}/failures",
+    response_model=FailureOut,
+    status_code=201,
+    summary="Log a failure mode A–F (optionally confirming or overriding an automatic record)",
+)
 async def add_failure(trial_id: IdPath, body: FailureCreate, p: Operator, s: Db) -> FailureOut:
     await get_trial(s, trial_id)
     if body.refers_to is not None:
@@ -184,19 +210,27 @@ async def add_failure(trial_id: IdPath, body: FailureCreate, p: Operator, s: Db)
         if ref is None or ref.trial_id != trial_id or ref.source != FailureSource.AUTO:
             raise HTTPException(422, f"refers_to: no automatic failure record {body.refers_to} on trial {trial_id}")
         if body.verdict == "confirm" and body.mode != ref.mode:
-            raise HTTPException(422, f"mode: confirming record {ref.id} means mode {ref.mode}; "
-                                     "use verdict=override to change it")
-    rec = FailureRecord(trial_id=trial_id, mode=body.mode, source=FailureSource.OPERATOR, note=body.note,
-                        author_id=p.id, refers_to_id=body.refers_to,
-                        verdict=Verdict(body.verdict) if body.verdict else None)
+            raise HTTPException(
+                422, f"mode: confirming record {ref.id} means mode {ref.mode}; use verdict=override to change it"
+            )
+    rec = FailureRecord(
+        trial_id=trial_id,
+        mode=body.mode,
+        source=FailureSource.OPERATOR,
+        note=body.note,
+        author_id=p.id,
+        refers_to_id=body.refers_to,
+        verdict=Verdict(body.verdict) if body.verdict else None,
+    )
     s.add(rec)
     await s.commit()
     await s.refresh(rec, ["author"])
     return failure_out(rec)
 
 
-@router.delete("/{trial_id}/failures/{failure_id}", status_code=204,
-               summary="Delete an operator entry (its author or an admin)")
+@router.delete(
+    "/{trial_id}/failures/{failure_id}", status_code=204, summary="Delete an operator entry (its author or an admin)"
+)
 async def delete_failure(trial_id: IdPath, failure_id: IdPath, p: Operator, s: Db) -> Response:
     rec = await s.get(FailureRecord, failure_id)
     if rec is None or rec.trial_id != trial_id:

@@ -23,8 +23,9 @@ def user_out(u: User) -> UserOut:
 async def create_user(body: UserCreate, p: Admin, s: Db) -> UserOut:
     if await s.scalar(select(User.id).where(User.username == body.username)) is not None:
         raise HTTPException(409, f"username {body.username!r} is taken")
-    u = User(username=body.username, password_hash=await hashing(hash_password, body.password), role=body.role,
-             active=True)
+    u = User(
+        username=body.username, password_hash=await hashing(hash_password, body.password), role=body.role, active=True
+    )
     s.add(u)
     try:
         await s.commit()
@@ -43,18 +44,25 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
     u = await s.get(User, user_id)
     if u is None:
         raise HTTPException(404, f"no user {user_id}")
-    losing_admin = u.role == Role.ADMIN and u.active and (
-        (body.role is not None and body.role != Role.ADMIN) or body.active is False)
+    losing_admin = (
+        u.role == Role.ADMIN
+        and u.active
+        and ((body.role is not None and body.role != Role.ADMIN) or body.active is False)
+    )
     if losing_admin:
-        admins = await s.scalar(select(func.count()).select_from(User)
-                                .where(User.role == Role.ADMIN, User.active.is_(True)))
+        admins = await s.scalar(
+            select(func.count()).select_from(User).where(User.role == Role.ADMIN, User.active.is_(True))
+        )
         if admins <= 1:
             raise HTTPException(409, "this is the last active admin; make another admin first")
     if body.password is not None:
         u.password_hash = await hashing(hash_password, body.password)
         # a new password ends the user's browser sessions (API tokens are separate credentials and stay)
-        await s.execute(update(UserSession).where(UserSession.user_id == u.id, UserSession.revoked_at.is_(None))
-                        .values(revoked_at=utcnow()))
+        await s.execute(
+            update(UserSession)
+            .where(UserSession.user_id == u.id, UserSession.revoked_at.is_(None))
+            .values(revoked_at=utcnow())
+        )
     if body.role is not None:
         u.role = body.role
     if body.active is not None:

@@ -50,8 +50,11 @@ def _issue(svc, p: Principal, trial_id: int) -> str:
     return quote(svc.tickets.issue(kind, cred or 0, trial_id))
 
 
-@router.get("/trials/{trial_id}/viewer", response_model=ViewerOut, summary="The trial's 3-D view: live or "
-            "recorded, with ticketed paths for the viewer page")
+@router.get(
+    "/trials/{trial_id}/viewer",
+    response_model=ViewerOut,
+    summary="The trial's 3-D view: live or recorded, with ticketed paths for the viewer page",
+)
 async def viewer_state(trial_id: IdPath, request: Request, p: Viewer, s: Db) -> ViewerOut:
     await get_trial(s, trial_id)
     svc = services(request)
@@ -59,21 +62,29 @@ async def viewer_state(trial_id: IdPath, request: Request, p: Viewer, s: Db) -> 
     closing = svc.viz is not None and svc.viz.closing(trial_id)
     has_rec = _recording(request, trial_id).is_file()
     ticket = _issue(svc, p, trial_id)
-    return ViewerOut(live=live, closing=closing, clients=svc.viz.clients(trial_id) if live else 0,
-                     recording=f"/api/trials/{trial_id}/scene.viser" if has_rec else None,
-                     websocket_path=f"/viewer/ws/{trial_id}?ticket={ticket}" if live else None,
-                     replay_path=f"/viewer/recordings/{trial_id}.viser?ticket={ticket}" if has_rec else None)
+    return ViewerOut(
+        live=live,
+        closing=closing,
+        clients=svc.viz.clients(trial_id) if live else 0,
+        recording=f"/api/trials/{trial_id}/scene.viser" if has_rec else None,
+        websocket_path=f"/viewer/ws/{trial_id}?ticket={ticket}" if live else None,
+        replay_path=f"/viewer/recordings/{trial_id}.viser?ticket={ticket}" if has_rec else None,
+    )
 
 
-@router.get("/trials/{trial_id}/scene.viser", response_class=FileResponse, summary="The finished trial's 3-D "
-            "recording (replay it at /viewer/?playbackPath=…)",
-            responses={200: {"content": {"application/octet-stream": {}}}})
+@router.get(
+    "/trials/{trial_id}/scene.viser",
+    response_class=FileResponse,
+    summary="The finished trial's 3-D recording (replay it at /viewer/?playbackPath=…)",
+    responses={200: {"content": {"application/octet-stream": {}}}},
+)
 async def recording(trial_id: IdPath, request: Request, p: Viewer, s: Db) -> FileResponse:
     await get_trial(s, trial_id)
     path = _recording(request, trial_id)
     if not path.is_file():
-        raise HTTPException(404, f"trial {trial_id} has no 3-D recording (it is not finished, or ran without "
-                                 "the viewer)")
+        raise HTTPException(
+            404, f"trial {trial_id} has no 3-D recording (it is not finished, or ran without the viewer)"
+        )
     return FileResponse(path, media_type="application/octet-stream", filename=f"trial{trial_id}.viser")
 
 
@@ -106,18 +117,25 @@ async def ticketed_recording(trial_id: int, request: Request) -> Response:
     path = _recording(request, trial_id)
     if not path.is_file():
         raise HTTPException(404, f"trial {trial_id} has no 3-D recording")
-    return FileResponse(path, media_type="application/octet-stream",
-                        headers={"Access-Control-Allow-Origin": "*", "Cache-Control": "private, max-age=60"})
+    return FileResponse(
+        path,
+        media_type="application/octet-stream",
+        headers={"Access-Control-Allow-Origin": "*", "Cache-Control": "private, max-age=60"},
+    )
 
 
 def _own_viewer_url(value: str, host: str, kind: str) -> bool:
     """Whether a viewer page parameter points at this service's own relay (``ws``) or recordings (``replay``)."""
     u = urlsplit(value)
     if kind == "ws":
-        return (u.scheme in ("ws", "wss") and u.netloc == host
-                and re.fullmatch(r"/viewer/ws/\d{1,10}", u.path) is not None)
-    return (u.scheme in ("http", "https", "") and u.netloc in (host, "")
-            and re.fullmatch(r"/viewer/recordings/\d{1,10}\.viser", u.path) is not None)
+        return (
+            u.scheme in ("ws", "wss") and u.netloc == host and re.fullmatch(r"/viewer/ws/\d{1,10}", u.path) is not None
+        )
+    return (
+        u.scheme in ("http", "https", "")
+        and u.netloc in (host, "")
+        and re.fullmatch(r"/viewer/recordings/\d{1,10}\.viser", u.path) is not None
+    )
 
 
 @pages.get("/viewer/")
@@ -131,10 +149,13 @@ async def client_page(request: Request) -> Response:
     for key, kind in (("websocket", "ws"), ("playbackPath", "replay")):
         if key in params and not _own_viewer_url(params[key], host, kind):
             raise HTTPException(400, f"{key}: the viewer connects only to this service's own 3-D views")
-    csp = (f"sandbox allow-scripts; frame-ancestors 'self'; connect-src ws://{host} wss://{host} http://{host} "
-           f"https://{host} blob: data:")
-    return HTMLResponse(_client_html(), headers={"Cache-Control": "private, max-age=3600",
-                                                 "Content-Security-Policy": csp})
+    csp = (
+        f"sandbox allow-scripts; frame-ancestors 'self'; connect-src ws://{host} wss://{host} http://{host} "
+        f"https://{host} blob: data:"
+    )
+    return HTMLResponse(
+        _client_html(), headers={"Cache-Control": "private, max-age=3600", "Content-Security-Policy": csp}
+    )
 
 
 @functools.cache
@@ -170,8 +191,13 @@ async def relay(ws: WebSocket, trial_id: int) -> None:
         return
     offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")] or [SUBPROTOCOL]
     try:
-        upstream = await connect(f"ws://127.0.0.1:{port}", subprotocols=offered, max_size=MAX_MESSAGE_BYTES,
-                                 compression=None, open_timeout=10)
+        upstream = await connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=offered,
+            max_size=MAX_MESSAGE_BYTES,
+            compression=None,
+            open_timeout=10,
+        )
     except (OSError, websockets.InvalidHandshake, TimeoutError):
         await ws.close(code=1011, reason="the 3-D view is not answering")
         return
@@ -207,16 +233,20 @@ async def relay(ws: WebSocket, trial_id: int) -> None:
                     return
 
     async with upstream:
-        tasks = [asyncio.create_task(to_viser()), asyncio.create_task(to_browser()),
-                 asyncio.create_task(still_allowed())]
+        tasks = [
+            asyncio.create_task(to_viser()),
+            asyncio.create_task(to_browser()),
+            asyncio.create_task(still_allowed()),
+        ]
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
             for t in tasks:
                 t.cancel()
             for t in tasks:
-                with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, websockets.ConnectionClosed,
-                                         RuntimeError):
+                with contextlib.suppress(
+                    asyncio.CancelledError, WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError
+                ):
                     await t
     with contextlib.suppress(RuntimeError):  # the browser already went away
         await ws.close()

@@ -21,9 +21,13 @@ def _matmul3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _matvec3(a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.array([a[0, 0] * v[0] + a[0, 1] * v[1] + a[0, 2] * v[2],
-                     a[1, 0] * v[0] + a[1, 1] * v[1] + a[1, 2] * v[2],
-                     a[2, 0] * v[0] + a[2, 1] * v[1] + a[2, 2] * v[2]])
+    return np.array(
+        [
+            a[0, 0] * v[0] + a[0, 1] * v[1] + a[0, 2] * v[2],
+            a[1, 0] * v[0] + a[1, 1] * v[1] + a[1, 2] * v[2],
+            a[2, 0] * v[0] + a[2, 1] * v[1] + a[2, 2] * v[2],
+        ]
+    )
 
 
 @numba.njit(cache=True)
@@ -35,8 +39,9 @@ def _rot_z(q: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def frames(xyz: np.ndarray, rot: np.ndarray, q: np.ndarray, flange: float, tcp: float
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def frames(
+    xyz: np.ndarray, rot: np.ndarray, q: np.ndarray, flange: float, tcp: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Joint axes (n x 3) and origins (n x 3) in the base frame, and the TCP position and rotation."""
     n = xyz.shape[0]
     r = np.eye(3)
@@ -120,9 +125,22 @@ def _solve_spd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def solve(xyz: np.ndarray, rot: np.ndarray, flange: float, tcp: float, lower: np.ndarray, upper: np.ndarray,
-          position: np.ndarray, rotation: np.ndarray, q0: np.ndarray, iterations: int, damping: float,
-          pos_tol: float, rot_tol: float, max_step: float) -> tuple[bool, np.ndarray]:
+def solve(
+    xyz: np.ndarray,
+    rot: np.ndarray,
+    flange: float,
+    tcp: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    position: np.ndarray,
+    rotation: np.ndarray,
+    q0: np.ndarray,
+    iterations: int,
+    damping: float,
+    pos_tol: float,
+    rot_tol: float,
+    max_step: float,
+) -> tuple[bool, np.ndarray]:
     """Damped-least-squares IK from ``q0`` within the joint limits: (converged, q)."""
     n = q0.shape[0]
     q = np.minimum(np.maximum(q0, lower), upper)
@@ -132,8 +150,10 @@ def solve(xyz: np.ndarray, rot: np.ndarray, flange: float, tcp: float, lower: np
         err = np.empty(6)
         err[:3] = position - p
         err[3:] = rotation_error(rotation, r)
-        if math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2) < pos_tol and \
-                math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2) < rot_tol:
+        if (
+            math.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2) < pos_tol
+            and math.sqrt(err[3] ** 2 + err[4] ** 2 + err[5] ** 2) < rot_tol
+        ):
             return True, q
         j = jacobian(axes, points, p)
         jjt = np.zeros((6, 6))

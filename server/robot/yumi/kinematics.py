@@ -76,11 +76,13 @@ class KinematicsConfig:
 
 def _rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
     cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def _rot_z(q: float) -> np.ndarray:
@@ -115,8 +117,9 @@ class ArmKinematics:
     def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Joint axes and positions (world, 7 x 3 each) for the Jacobian, plus the TCP position and rotation.
         (Link 7 → gripper base: flange offset along z, turned pi; then the TCP along the tool z.)"""
-        return ik_kernels.frames(self._xyz, self._rot, np.asarray(q, dtype=np.float64), self.cfg.flange_offset_m,
-                                 self.cfg.tcp_offset_m)
+        return ik_kernels.frames(
+            self._xyz, self._rot, np.asarray(q, dtype=np.float64), self.cfg.flange_offset_m, self.cfg.tcp_offset_m
+        )
 
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """TCP position (m) and rotation matrix for joint angles q (URDF order, rad)."""
@@ -138,10 +141,22 @@ class ArmKinematics:
 
     def _solve(self, position: np.ndarray, rotation: np.ndarray, q0: np.ndarray) -> np.ndarray | None:
         c = self.cfg
-        ok, q = ik_kernels.solve(self._xyz, self._rot, c.flange_offset_m, c.tcp_offset_m, self.lower, self.upper,
-                                 np.asarray(position, dtype=np.float64), np.asarray(rotation, dtype=np.float64),
-                                 np.asarray(q0, dtype=np.float64), c.iterations, c.damping, c.position_tol_m,
-                                 c.orientation_tol_rad, c.max_step_rad)
+        ok, q = ik_kernels.solve(
+            self._xyz,
+            self._rot,
+            c.flange_offset_m,
+            c.tcp_offset_m,
+            self.lower,
+            self.upper,
+            np.asarray(position, dtype=np.float64),
+            np.asarray(rotation, dtype=np.float64),
+            np.asarray(q0, dtype=np.float64),
+            c.iterations,
+            c.damping,
+            c.position_tol_m,
+            c.orientation_tol_rad,
+            c.max_step_rad,
+        )
         return q if ok else None
 
     def _starts(self, seeds: list[np.ndarray] | None, target: np.ndarray | None = None):
@@ -177,8 +192,9 @@ class ArmKinematics:
         in_margin = ((q - self.lower) > c.joint_margin_rad).all() and ((self.upper - q) > c.joint_margin_rad).all()
         return bool(in_margin and self.sigma_min(q) >= 2 * c.sigma_min_limit)
 
-    def check_target(self, position: np.ndarray, yaw: float = 0.0, seed: np.ndarray | None = None,
-                     rotation: np.ndarray | None = None) -> np.ndarray:
+    def check_target(
+        self, position: np.ndarray, yaw: float = 0.0, seed: np.ndarray | None = None, rotation: np.ndarray | None = None
+    ) -> np.ndarray:
         """Validated joint solution for a gripper-down target, or a typed fault (failure mode F)."""
         c = self.cfg
         position = np.asarray(position, dtype=float)
@@ -200,14 +216,22 @@ class ArmKinematics:
             sols.append(q)
         if not sols:
             raise Unreachable(self.side, target, "no inverse-kinematics solution")
-        margin_ok = [s for s in sols if ((s - self.lower) > c.joint_margin_rad).all()
-                     and ((self.upper - s) > c.joint_margin_rad).all()]
+        margin_ok = [
+            s
+            for s in sols
+            if ((s - self.lower) > c.joint_margin_rad).all() and ((self.upper - s) > c.joint_margin_rad).all()
+        ]
         if not margin_ok:
             s = sols[0]
             gap = np.minimum(s - self.lower, self.upper - s)
             k = int(np.argmin(gap))
-            raise JointLimit(self.side, target, "every solution is at a joint limit", joint=self.joints[k].name,
-                             value_rad=float(s[k]))
+            raise JointLimit(
+                self.side,
+                target,
+                "every solution is at a joint limit",
+                joint=self.joints[k].name,
+                value_rad=float(s[k]),
+            )
         sig = [self.sigma_min(s) for s in margin_ok]
         best = int(np.argmax(sig))
         if sig[best] < c.sigma_min_limit:

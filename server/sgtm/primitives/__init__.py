@@ -61,6 +61,26 @@ async def run_primitive(ctx: TrialContext, scene: Scene | None, params: Primitiv
     return await PRIMITIVES[params.primitive].execute(ctx, plan)
 
 
-__all__ = ["FAILED", "PRIMITIVES", "Arm", "DualCageParams", "Grip", "IsolateParams", "NoGrasp", "Outcome",
-           "Primitive", "PrimitiveOutcome", "PrimitiveParams", "PrimitiveSpec", "ReidemeisterParams", "Scene",
-           "ShakeParams", "ShakeSource", "TraceParams", "grasp", "plan_primitive", "release_all", "run_primitive"]
+__all__ = [
+    "FAILED",
+    "PRIMITIVES",
+    "Arm",
+    "DualCageParams",
+    "Grip",
+    "IsolateParams",
+    "NoGrasp",
+    "Outcome",
+    "Primitive",
+    "PrimitiveOutcome",
+    "PrimitiveParams",
+    "PrimitiveSpec",
+    "ReidemeisterParams",
+    "Scene",
+    "ShakeParams",
+    "ShakeSource",
+    "TraceParams",
+    "grasp",
+    "plan_primitive",
+    "release_all",
+    "run_primitive",
+]

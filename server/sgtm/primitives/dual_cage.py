@@ -46,8 +46,9 @@ def _pull_direction(left: Grasp, right: Grasp, min_sideways: float) -> np.ndarra
     return d
 
 
-def _reach_along(ctx: TrialContext, arm: Arm, start: np.ndarray, direction: np.ndarray, yaw: float,
-                 longest: float) -> float:
+def _reach_along(
+    ctx: TrialContext, arm: Arm, start: np.ndarray, direction: np.ndarray, yaw: float, longest: float
+) -> float:
     """How far (up to ``longest``, in ``separation_step_m`` steps) the arm can pull along ``direction`` from
     ``start`` with every wiggle waypoint passing the gate."""
     c = ctx.cfg.dual_cage
@@ -55,7 +56,8 @@ def _reach_along(ctx: TrialContext, arm: Arm, start: np.ndarray, direction: np.n
     while dist > 1e-9:
         end = start + dist * np.array([direction[0], direction[1], 0.0])
         if ctx.robot.can_reach(arm, Pose.top_down(end, yaw)) and all(
-                ctx.robot.can_reach(arm, p) for p in wiggle(start, end, yaw, c.wiggles, c.wiggle_rad)):
+            ctx.robot.can_reach(arm, p) for p in wiggle(start, end, yaw, c.wiggles, c.wiggle_rad)
+        ):
             return dist
         dist -= c.separation_step_m
     return 0.0
@@ -78,11 +80,16 @@ def _pulls(ctx: TrialContext, left: Grasp, right: Grasp) -> tuple[dict[Arm, list
         share[a] = min(room[a], max(half, c.separation_m - min(room[b], half)))
     total = share[Arm.LEFT] + share[Arm.RIGHT]
     if total < c.min_separation_m - 1e-9:
-        raise NoGrasp(f"the arms can pull the cages at ({left.point[0]:.3f}, {left.point[1]:.3f}) and "
-                      f"({right.point[0]:.3f}, {right.point[1]:.3f}) m only {total:.2f} m apart "
-                      f"(at least {c.min_separation_m:g} m needed)", unreachable=True)
-    paths = {a: wiggle(starts[a], starts[a] + share[a] * np.array([*dirs[a], 0.0]), yaws[a], c.wiggles,
-                       c.wiggle_rad) for a in Arm}
+        raise NoGrasp(
+            f"the arms can pull the cages at ({left.point[0]:.3f}, {left.point[1]:.3f}) and "
+            f"({right.point[0]:.3f}, {right.point[1]:.3f}) m only {total:.2f} m apart "
+            f"(at least {c.min_separation_m:g} m needed)",
+            unreachable=True,
+        )
+    paths = {
+        a: wiggle(starts[a], starts[a] + share[a] * np.array([*dirs[a], 0.0]), yaws[a], c.wiggles, c.wiggle_rad)
+        for a in Arm
+    }
     return paths, total
 
 
@@ -114,13 +121,18 @@ async def execute_dual_cage(ctx: TrialContext, plan: DualCagePlan) -> PrimitiveO
         if not await grasp(ctx, arm, g, Grip.CAGE):
             await release_all(ctx)
             return PrimitiveOutcome(Outcome.GRASP_MISSED, {"arm": arm.value})
-    lift = {Arm.LEFT: Pose.top_down(above(left.point, c.lift_m), left.yaw),
-            Arm.RIGHT: Pose.top_down(above(right.point, c.lift_m), right.yaw)}
+    lift = {
+        Arm.LEFT: Pose.top_down(above(left.point, c.lift_m), left.yaw),
+        Arm.RIGHT: Pose.top_down(above(right.point, c.lift_m), right.yaw),
+    }
     await ctx.robot.move(lift, speed=c.speed_mps)
     res = await ctx.robot.move(paths, speed=c.speed_mps, force_limit=c.force_limit_n)
     await release_all(ctx)
-    detail = {"grasps": [left.to_dict(), right.to_dict()], "separation_m": round(sep, 3),
-              "peak_force_n": {a.value: round(f, 2) for a, f in res.peak_force_n.items()}}
+    detail = {
+        "grasps": [left.to_dict(), right.to_dict()],
+        "separation_m": round(sep, 3),
+        "peak_force_n": {a.value: round(f, 2) for a, f in res.peak_force_n.items()},
+    }
     if res.stopped_by_force:
         return PrimitiveOutcome(Outcome.FORCE_STOP, detail)
     return PrimitiveOutcome(Outcome.OK, detail)

@@ -30,8 +30,7 @@ def metres_per_px(frame: Frame) -> float:
     return float(cam.T_base_camera[2, 3]) / cam.fx
 
 
-def px_along(trace: TraceResult | None, start: tuple[float, float], n_px: int, margin_px: int
-             ) -> tuple[float, float]:
+def px_along(trace: TraceResult | None, start: tuple[float, float], n_px: int, margin_px: int) -> tuple[float, float]:
     """The pixel ``n_px`` along a visual trace from its endpoint, ``margin_px`` short of where it stopped (the
     endpoint itself without a trace)."""
     if trace is None or len(trace.path) == 0:
@@ -61,8 +60,14 @@ def reaches(ctx: TrialContext, arm: Arm, g: Grasp) -> bool:
     return ctx.robot.can_reach(arm, hover) and ctx.robot.can_reach(arm, at, path_from=hover)
 
 
-def plan(ctx: TrialContext, scene: Scene, px: tuple[float, float], arms: Sequence[Arm] = (Arm.LEFT, Arm.RIGHT),
-         avoid: Sequence[np.ndarray] = (), wide: bool = False) -> tuple[Arm, Grasp]:
+def plan(
+    ctx: TrialContext,
+    scene: Scene,
+    px: tuple[float, float],
+    arms: Sequence[Arm] = (Arm.LEFT, Arm.RIGHT),
+    avoid: Sequence[np.ndarray] = (),
+    wide: bool = False,
+) -> tuple[Arm, Grasp]:
     """The best grasp near ``px`` that one of ``arms`` (tried in order) can make, with the wrist turned either
     way; ``wide`` widens the search when any cable point will do. Raises ``NoGrasp`` (``unreachable`` when
     grasps exist but no arm reaches them)."""
@@ -81,8 +86,9 @@ def plan(ctx: TrialContext, scene: Scene, px: tuple[float, float], arms: Sequenc
                     return arm, variant
     g = cands[0]
     names = " or ".join(a.value for a in arms)
-    raise NoGrasp(f"no grasp near ({g.point[0]:.3f}, {g.point[1]:.3f}) m that the {names} arm can reach",
-                  unreachable=True)
+    raise NoGrasp(
+        f"no grasp near ({g.point[0]:.3f}, {g.point[1]:.3f}) m that the {names} arm can reach", unreachable=True
+    )
 
 
 async def grasp(ctx: TrialContext, arm: Arm, g: Grasp, grip: Grip) -> bool:

@@ -59,8 +59,11 @@ def plan_reidemeister(ctx: TrialContext, scene: Scene, params: ReidemeisterParam
         pull = Pose.top_down((c.x_m, side * y, c.lift_m))
         place = Pose.top_down((c.x_m, side * c.place_y_m, c.place_z_m))
         if not path_ok(ctx, arm, Pose.top_down(g.point, g.yaw), (lift, pull, place)):
-            raise NoGrasp(f"the {arm.value} arm cannot pull its end from ({g.point[0]:.3f}, {g.point[1]:.3f}) m "
-                          "to the side of the workspace", unreachable=True)
+            raise NoGrasp(
+                f"the {arm.value} arm cannot pull its end from ({g.point[0]:.3f}, {g.point[1]:.3f}) m "
+                "to the side of the workspace",
+                unreachable=True,
+            )
         legs[arm] = (lift, pull, place)
     return ReidemeisterPlan(left, right, legs)
 
@@ -80,6 +83,12 @@ async def execute_reidemeister(ctx: TrialContext, plan: ReidemeisterPlan) -> Pri
     # Lay the ends down inside the camera's view (1.2 m apart reaches past it).
     await ctx.robot.move({a: legs[a][2] for a in Arm}, speed=c.speed_mps, force_limit=c.force_limit_n)
     await release_all(ctx)
-    return PrimitiveOutcome(Outcome.OK, {"grasps": [left.to_dict(), right.to_dict()],
-                                         "pull_s": round(res.duration_s, 2), "pulled_apart_m": round(apart, 3),
-                                         "stopped_by_force": res.stopped_by_force})
+    return PrimitiveOutcome(
+        Outcome.OK,
+        {
+            "grasps": [left.to_dict(), right.to_dict()],
+            "pull_s": round(res.duration_s, 2),
+            "pulled_apart_m": round(apart, 3),
+            "stopped_by_force": res.stopped_by_force,
+        },
+    )

@@ -40,8 +40,10 @@ class ShakeParams(PrimitiveParams):
 def _stations(ctx: TrialContext, arm: Arm) -> tuple[Pose, Pose]:
     c = ctx.cfg.shake
     side = 1.0 if arm is Arm.LEFT else -1.0
-    return (Pose.top_down((c.station_xy_m[0], side * c.station_xy_m[1], c.lift_m), 0.0),
-            Pose.top_down((c.drop_xy_m[0], -side * c.drop_xy_m[1], c.drop_z_m), 0.0))
+    return (
+        Pose.top_down((c.station_xy_m[0], side * c.station_xy_m[1], c.lift_m), 0.0),
+        Pose.top_down((c.drop_xy_m[0], -side * c.drop_xy_m[1], c.drop_z_m), 0.0),
+    )
 
 
 @dataclass
@@ -93,8 +95,10 @@ def plan_shake(ctx: TrialContext, scene: Scene, params: ShakeParams) -> ShakePla
             clear = Pose.top_down(above(g.point, c.clear_m), g.yaw)
             if path_ok(ctx, arm, Pose.top_down(g.point, g.yaw), (clear, station, drop)):
                 return ShakePlan(arm, g, clear, station, drop)
-    raise NoGrasp(f"neither arm can grasp and lift the cable near pixel ({params.px[0]:.0f}, {params.px[1]:.0f})",
-                  unreachable=True)
+    raise NoGrasp(
+        f"neither arm can grasp and lift the cable near pixel ({params.px[0]:.0f}, {params.px[1]:.0f})",
+        unreachable=True,
+    )
 
 
 async def execute_shake(ctx: TrialContext, plan: ShakePlan) -> PrimitiveOutcome:

@@ -66,8 +66,9 @@ def slide_direction(cable_dir: np.ndarray, max_angle: float) -> np.ndarray:
     return np.array([v[0], v[1], 0.0])
 
 
-def _tracing_station(ctx: TrialContext, slider: Arm, puller: Arm, grasp_at: np.ndarray, front: np.ndarray,
-                     yaw: float) -> tuple[np.ndarray, float]:
+def _tracing_station(
+    ctx: TrialContext, slider: Arm, puller: Arm, grasp_at: np.ndarray, front: np.ndarray, yaw: float
+) -> tuple[np.ndarray, float]:
     """Where the sliding arm holds the cable up, and how far behind it the pulling arm can go: above the grasp,
     moved forward along the slide (toward the untraced cable, which stays ahead) as far as gives the pulling
     arm the most room."""
@@ -75,14 +76,25 @@ def _tracing_station(ctx: TrialContext, slider: Arm, puller: Arm, grasp_at: np.n
     best: tuple[float, np.ndarray] | None = None
     for t in np.arange(0.0, c.station_advance_m + 1e-9, c.station_step_m):
         p = grasp_at[:2] + t * front[:2]
-        s_home = np.array([float(np.clip(p[0], *c.station_x_m)),
-                           float(np.clip(p[1], -c.station_abs_y_m, c.station_abs_y_m)), c.height_m])
+        s_home = np.array(
+            [
+                float(np.clip(p[0], *c.station_x_m)),
+                float(np.clip(p[1], -c.station_abs_y_m, c.station_abs_y_m)),
+                c.height_m,
+            ]
+        )
         if not ctx.robot.can_reach(slider, Pose.top_down(s_home, yaw)):
             continue
         low = np.array([0.0, 0.0, c.table_z_m - c.height_m])  # the pulling arm also lays the stretch down there
-        room = next((float(b) for b in np.arange(c.max_behind_m, c.min_behind_m - 1e-9, -c.station_step_m)
-                     if ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front, yaw))
-                     and ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front + low, yaw))), 0.0)
+        room = next(
+            (
+                float(b)
+                for b in np.arange(c.max_behind_m, c.min_behind_m - 1e-9, -c.station_step_m)
+                if ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front, yaw))
+                and ctx.robot.can_reach(puller, Pose.top_down(s_home - b * front + low, yaw))
+            ),
+            0.0,
+        )
         if best is None or room > best[0] + 1e-9:
             best = (room, s_home)
         if room >= c.max_behind_m - 1e-9:
@@ -101,8 +113,10 @@ def _forward_room(ctx: TrialContext, slider: Arm, s_home: np.ndarray, front: np.
     room = 0.0
     for a in np.arange(c.segment_m, c.slide_forward_m + 1e-9, c.segment_m):
         p = s_home + a * front
-        if not (ctx.robot.can_reach(slider, Pose.top_down(p, yaw)) and ctx.robot.can_reach(slider, Pose.top_down(
-                p + low, yaw))):
+        if not (
+            ctx.robot.can_reach(slider, Pose.top_down(p, yaw))
+            and ctx.robot.can_reach(slider, Pose.top_down(p + low, yaw))
+        ):
             break
         room = float(a)
     return room
@@ -146,8 +160,9 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
     if _path_length_m(trace, slide_px, mpp) < c.grasp_gap_m + c.slide_margin_m:
         slide_px = px_along(trace, params.endpoint_px, gap_px + int(c.slide_margin_m / mpp), gc.trace_margin_px)
     traced_m = _path_length_m(trace, slide_px, mpp)
-    pull_px = px_along(trace, params.endpoint_px, int(max(traced_m - c.grasp_gap_m, c.pull_inset_m) / mpp),
-                       gc.trace_margin_px)
+    pull_px = px_along(
+        trace, params.endpoint_px, int(max(traced_m - c.grasp_gap_m, c.pull_inset_m) / mpp), gc.trace_margin_px
+    )
     _, gs = plan(ctx, scene, slide_px)
     # Slide along the cable's own direction at the grasp, lifted straight up, so the untraced cable still lies
     # ahead on the table and is drawn straight through the cage (a station elsewhere made it double back
@@ -172,8 +187,9 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
     for slider in (first, other_arm(first)):
         puller = other_arm(slider)
         gs_ok = _reachable_as(ctx, slider, gs)
-        gp_ok = gs_ok and next((v for g in gp_cands[: gc.max_reach_checks]
-                                if (v := _reachable_as(ctx, puller, g)) is not None), None)
+        gp_ok = gs_ok and next(
+            (v for g in gp_cands[: gc.max_reach_checks] if (v := _reachable_as(ctx, puller, g)) is not None), None
+        )
         if gs_ok is None or gp_ok is None:
             continue
         s_home, max_behind = _tracing_station(ctx, slider, puller, gs_ok.point, front, yaw)
@@ -181,18 +197,22 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
         # The straight distance between the grasps never exceeds the cable between them, so holding the jaws a
         # little closer than that never stretches the held stretch (pixel paths overestimate the arclength).
         behind = c.held_fraction * float(np.linalg.norm(gs_ok.point[:2] - gp_ok.point[:2]))
-        lifts = {slider: [Pose.top_down(above(gs_ok.point, c.clear_m), gs_ok.yaw), Pose.top_down(s_home, yaw)],
-                 puller: [Pose.top_down(above(gp_ok.point, c.clear_m), gp_ok.yaw),
-                          Pose.top_down(s_home - behind * front, yaw)]}
-        if all(path_ok(ctx, a, Pose.top_down(g.point, g.yaw), lifts[a])
-               for a, g in ((slider, gs_ok), (puller, gp_ok))):
+        lifts = {
+            slider: [Pose.top_down(above(gs_ok.point, c.clear_m), gs_ok.yaw), Pose.top_down(s_home, yaw)],
+            puller: [
+                Pose.top_down(above(gp_ok.point, c.clear_m), gp_ok.yaw),
+                Pose.top_down(s_home - behind * front, yaw),
+            ],
+        }
+        if all(path_ok(ctx, a, Pose.top_down(g.point, g.yaw), lifts[a]) for a, g in ((slider, gs_ok), (puller, gp_ok))):
             ahead = _forward_room(ctx, slider, s_home, front, yaw)
             return TracePlan(slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, ahead, behind, traced)
     raise NoGrasp("the arms cannot take up the cable for tracing there", unreachable=True)
 
 
-async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home: np.ndarray, yaw: float,
-                            front: np.ndarray, max_behind: float) -> tuple[float, float] | None:
+async def _regrasp_on_table(
+    ctx: TrialContext, slider: Arm, puller: Arm, s_home: np.ndarray, yaw: float, front: np.ndarray, max_behind: float
+) -> tuple[float, float] | None:
     """Bring the pulling arm back toward the sliding arm: lay the held stretch on the table, re-grasp it
     ``regrasp_m`` behind the sliding arm (planned on a fresh frame, on the straight stretch between the arms),
     and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm and the
@@ -206,8 +226,7 @@ async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home:
     side = np.array([-front[1], front[0], 0.0])
     p_now = np.asarray(st.poses[puller].position)
     middle_x = float(np.mean(c.station_x_m))
-    if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m
-                                                                    - middle_x):
+    if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m - middle_x):
         side = -side  # swing toward the middle of the workspace first, where both arms reach
     options = [(sw, fw) for fw in c.regrasp_forward_m for sw in (c.regrasp_swing_m, -c.regrasp_swing_m, 0.0)]
     p_low = None
@@ -236,15 +255,18 @@ async def _regrasp_on_table(ctx: TrialContext, slider: Arm, puller: Arm, s_home:
     # Never further back than the pulling arm's room (the held stretch then starts a little slack).
     held = float(np.dot(s_pos[:2] - g.point[:2], front[:2]))
     behind = min(held, max_behind - c.segment_m)
-    await robot.move({puller: [Pose.top_down(above(g.point, c.clear_m), g.yaw), Pose.top_down(s_home - behind * front,
-                                                                                               yaw)],
-                      slider: Pose.top_down(s_home, yaw)}, speed=c.transfer_speed_mps)
+    await robot.move(
+        {
+            puller: [Pose.top_down(above(g.point, c.clear_m), g.yaw), Pose.top_down(s_home - behind * front, yaw)],
+            slider: Pose.top_down(s_home, yaw),
+        },
+        speed=c.transfer_speed_mps,
+    )
     await robot.wait(c.settle_s)
     return behind, max(held - behind, 0.0)
 
 
-def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndarray, p_pos: np.ndarray
-                    ) -> Grasp | None:
+def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndarray, p_pos: np.ndarray) -> Grasp | None:
     """The re-grasp on the stretch just laid down: it runs straight from under the pulling arm's jaws to the
     sliding arm's, so take cable in that corridor, lying on the table (not on another strand), connected to the
     cable under the pulling arm, nearest ``regrasp_m`` from the sliding arm, that the pulling arm reaches."""
@@ -261,13 +283,22 @@ def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndar
     along = rel @ axis
     off = np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0])
     span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
-    ok = ((off < c.regrasp_corridor_m) & (along > c.regrasp_min_along_m) & (along < span - c.regrasp_end_clear_m)
-          & (pts[:, 2] < c.regrasp_on_table_radii * ctx.cable_radius_m))
+    ok = (
+        (off < c.regrasp_corridor_m)
+        & (along > c.regrasp_min_along_m)
+        & (along < span - c.regrasp_end_clear_m)
+        & (pts[:, 2] < c.regrasp_on_table_radii * ctx.cable_radius_m)
+    )
     # Prefer pixels connected (by depth continuity) to the cable under the pulling arm's jaws: that is the stretch.
     (pu, pv), _ = frame.camera.project(p_pos)
     k0 = int(np.argmin(np.hypot(us - pu, vs - pv)))
-    strand = strand_pixels(frame, valid, (int(us[k0]), int(vs[k0])),
-                           int(span / metres_per_px(frame)) + c.regrasp_strand_pad_px, gc.strand_step_m)
+    strand = strand_pixels(
+        frame,
+        valid,
+        (int(us[k0]), int(vs[k0])),
+        int(span / metres_per_px(frame)) + c.regrasp_strand_pad_px,
+        gc.strand_step_m,
+    )
     on = np.zeros(valid.shape, bool)
     on[strand[:, 0], strand[:, 1]] = True
     connected = ok & on[vs, us]
@@ -277,8 +308,15 @@ def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndar
     tried = 0
     for j in order:
         try:
-            g = plan_grasp(frame, mask, (float(us[j]), float(vs[j])), gc, avoid=(s_pos,),
-                           cable_radius_m=ctx.cable_radius_m, max_px=c.regrasp_max_px)
+            g = plan_grasp(
+                frame,
+                mask,
+                (float(us[j]), float(vs[j])),
+                gc,
+                avoid=(s_pos,),
+                cable_radius_m=ctx.cable_radius_m,
+                max_px=c.regrasp_max_px,
+            )
         except NoGrasp:
             continue
         if (v := _reachable_as(ctx, puller, g)) is not None:
@@ -297,8 +335,9 @@ def _plug_at_cage(ctx: TrialContext, res: StopResult, remaining_m: float) -> boo
     return remaining_m <= ctx.perception.cfg.stop.endpoint_ignore_over_m and res.n_points < res.knot_points_needed
 
 
-def _crop_geometry(frame: Frame, gripper: np.ndarray, front: np.ndarray,
-                   cfg: stop_condition.StopConditionConfig) -> dict[str, list[list[float]]]:
+def _crop_geometry(
+    frame: Frame, gripper: np.ndarray, front: np.ndarray, cfg: stop_condition.StopConditionConfig
+) -> dict[str, list[list[float]]]:
     """The stop condition's crop as logged: corners in the base frame and in the image."""
     corners = stop_condition.crop_corners(gripper, front, cfg)
     uv, _ = frame.camera.project(corners)
@@ -323,13 +362,26 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         if not await grasp(ctx, arm, g, Grip.PINCH):
             await release_all(ctx)
             return PrimitiveOutcome(Outcome.GRASP_MISSED, {"arm": arm.value})
-    await robot.move({puller: [Pose.top_down(above(tp.gp.point, c.clear_m), tp.gp.yaw),
-                               Pose.top_down(s_home - behind * front, yaw)],
-                      slider: [Pose.top_down(above(tp.gs.point, c.clear_m), tp.gs.yaw), Pose.top_down(s_home, yaw)]},
-                     speed=c.transfer_speed_mps)
+    await robot.move(
+        {
+            puller: [
+                Pose.top_down(above(tp.gp.point, c.clear_m), tp.gp.yaw),
+                Pose.top_down(s_home - behind * front, yaw),
+            ],
+            slider: [Pose.top_down(above(tp.gs.point, c.clear_m), tp.gs.yaw), Pose.top_down(s_home, yaw)],
+        },
+        speed=c.transfer_speed_mps,
+    )
     await robot.wait(c.settle_s)
-    detail: dict = {"slider": slider.value, "puller": puller.value, "segments": 0, "regrasps": 0, "jams": 0,
-                    "room_m": round(max_behind, 2), "forward_room_m": round(tp.ahead, 2)}
+    detail: dict = {
+        "slider": slider.value,
+        "puller": puller.value,
+        "segments": 0,
+        "regrasps": 0,
+        "jams": 0,
+        "room_m": round(max_behind, 2),
+        "forward_room_m": round(tp.ahead, 2),
+    }
     jams = 0
     slack = 0.0  # held cable the next pulls take up before any is drawn through the cage
     advanced = 0.0  # how far the sliding arm has moved forward from its station along the slide
@@ -341,8 +393,10 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
             again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front, max_behind)
             if again is None:
                 await release_all(ctx)
-                return PrimitiveOutcome(Outcome.GRASP_MISSED, {**detail, "arm": puller.value, "regrasp": True,
-                                                               "traced_m": round(traced_m, 3)})
+                return PrimitiveOutcome(
+                    Outcome.GRASP_MISSED,
+                    {**detail, "arm": puller.value, "regrasp": True, "traced_m": round(traced_m, 3)},
+                )
             detail["regrasps"] += 1
             behind, slack = again
             advanced = 0.0
@@ -350,16 +404,22 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         await robot.set_grip(slider, Grip.CAGE)
         if puller_room:
             # The pulling arm draws the cable back through the sliding arm's cage.
-            pull = await robot.move({puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
-                                    speed=c.pull_speed_mps, force_limit=c.force_limit_n)
+            pull = await robot.move(
+                {puller: Pose.top_down(s_home - (behind + c.segment_m) * front, yaw)},
+                speed=c.pull_speed_mps,
+                force_limit=c.force_limit_n,
+            )
             now = float(np.dot(s_home[:2] - np.asarray(pull.final_poses[puller].position)[:2], front[:2]))
             moved = max(now - behind, 0.0)
             behind = now
             mover = puller
         else:
             # The pulling arm is out of room: the caged sliding arm slides forward along the cable instead.
-            pull = await robot.move({slider: Pose.top_down(s_home + (advanced + c.segment_m) * front, yaw)},
-                                    speed=c.pull_speed_mps, force_limit=c.force_limit_n)
+            pull = await robot.move(
+                {slider: Pose.top_down(s_home + (advanced + c.segment_m) * front, yaw)},
+                speed=c.pull_speed_mps,
+                force_limit=c.force_limit_n,
+            )
             now = float(np.dot(np.asarray(pull.final_poses[slider].position)[:2] - s_home[:2], front[:2]))
             moved = max(now - advanced, 0.0)
             advanced = now
@@ -373,15 +433,25 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         remaining = max(c.cable_length_m - traced_m, 0.0)
         frame, obs = await ctx.observe("stop_condition")
         slider_pos = np.asarray((await robot.state()).poses[slider].position)
-        res, dt = await ctx.compute(lambda f=frame, p=slider_pos, r=remaining: ctx.perception.stop_condition(
-            f, p, front, r))
-        await ctx.emit(StopChecked(frame_id=obs.frame_id, segment=k, remaining_m=round(remaining, 3),
-                                   result=res.to_dict(), compute_s=round(dt, 4),
-                                   crop=_crop_geometry(frame, slider_pos, front, ctx.perception.cfg.stop)), None)
+        res, dt = await ctx.compute(
+            lambda f=frame, p=slider_pos, r=remaining: ctx.perception.stop_condition(f, p, front, r)
+        )
+        await ctx.emit(
+            StopChecked(
+                frame_id=obs.frame_id,
+                segment=k,
+                remaining_m=round(remaining, 3),
+                result=res.to_dict(),
+                compute_s=round(dt, 4),
+                crop=_crop_geometry(frame, slider_pos, front, ctx.perception.cfg.stop),
+            ),
+            None,
+        )
         if res.decision is StopDecision.STRAIGHT and pull.stopped_by_force and _plug_at_cage(ctx, res, remaining):
             await release_all(ctx)
-            return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3),
-                                                               "plug_at_cage": True})
+            return PrimitiveOutcome(
+                Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3), "plug_at_cage": True}
+            )
         if res.decision is StopDecision.ENDPOINT:
             await release_all(ctx)
             return PrimitiveOutcome(Outcome.ENDPOINT_REACHED, {**detail, "traced_m": round(traced_m, 3)})

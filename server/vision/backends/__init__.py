@@ -24,5 +24,13 @@ def make(name: str, **kwargs) -> PerceptionBackend:
     return BACKENDS[name](**kwargs)
 
 
-__all__ = ["BACKENDS", "ClassicalPerception", "OracleConfig", "OraclePerception", "PerceptionBackend",
-           "PerceptionConfig", "make", "register"]
+__all__ = [
+    "BACKENDS",
+    "ClassicalPerception",
+    "OracleConfig",
+    "OraclePerception",
+    "PerceptionBackend",
+    "PerceptionConfig",
+    "make",
+    "register",
+]

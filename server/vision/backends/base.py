@@ -54,8 +54,14 @@ class PerceptionBackend(ABC):
         """Visual tracing from an endpoint to the first crossing (paper §IV-C)."""
         return tracing.trace(self.mask(frame), endpoint_px, self.cfg.tracing)
 
-    def stop_condition(self, frame: Frame, gripper: np.ndarray, front: np.ndarray, remaining_m: float,
-                       endpoints: Sequence[Keypoint] | None = None) -> StopResult:
+    def stop_condition(
+        self,
+        frame: Frame,
+        gripper: np.ndarray,
+        front: np.ndarray,
+        remaining_m: float,
+        endpoints: Sequence[Keypoint] | None = None,
+    ) -> StopResult:
         """ENDPOINT, KNOT or STRAIGHT for the cable ahead of the sliding gripper (paper §IV-C)."""
         eps = self.endpoints(frame) if endpoints is None else endpoints
         return stop_condition.evaluate(frame, gripper, front, remaining_m, eps, self.cfg.stop)

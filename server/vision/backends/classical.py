@@ -30,8 +30,13 @@ class ClassicalPerception(PerceptionBackend):
         t3 = time.perf_counter()
         kn = knot_detector.detect(frame, mask, skel, self.cfg.knots)
         t4 = time.perf_counter()
-        timing = {"segment": (t1 - t0) * 1e3, "skeleton": (t2 - t1) * 1e3, "endpoints": (t3 - t2) * 1e3,
-                  "knots": (t4 - t3) * 1e3, "total": (t4 - t0) * 1e3}
+        timing = {
+            "segment": (t1 - t0) * 1e3,
+            "skeleton": (t2 - t1) * 1e3,
+            "endpoints": (t3 - t2) * 1e3,
+            "knots": (t4 - t3) * 1e3,
+            "total": (t4 - t0) * 1e3,
+        }
         return Percept(eps, kn, timing)
 
     def endpoints(self, frame: Frame) -> list[Keypoint]:

@@ -82,8 +82,12 @@ class OraclePerception(PerceptionBackend):
             for _ in range(n_kn if len(vs) else 0):
                 k = int(self._rng.integers(len(vs)))
                 c, half = np.array([us[k], vs[k]], dtype=float), o.false_box_px / 2
-                box = (max(0.0, c[0] - half), max(0.0, c[1] - half), min(w - 1.0, c[0] + half),
-                       min(h - 1.0, c[1] + half))
+                box = (
+                    max(0.0, c[0] - half),
+                    max(0.0, c[1] - half),
+                    min(w - 1.0, c[0] + half),
+                    min(h - 1.0, c[1] + half),
+                )
                 cls = Knot.OVERHAND if self._rng.random() < 0.5 else Knot.FIGURE8
                 knots.append(KnotDetection(box, cls, 0.5, ((c[0] - 10, c[1]), (c[0] + 10, c[1]))))
         return Percept(eps, knots, {"total": (time.perf_counter() - t0) * 1e3})
