@@ -96,7 +96,7 @@ def test_cancel_during_a_primitive(server: LiveServer) -> None:
         finished = {e["payload"]["index"] for e in ev if e["type"] == "action_finished"}
         return started and started[-1]["payload"]["index"] not in finished and started[-1]
 
-    action = wait_for(in_action, 120, "a primitive to start")
+    action = wait_for(in_action, 600, "a primitive to start")
     r = c.post(f"/api/trials/{t['id']}/cancel", headers=h)
     assert r.status_code == 200 and r.json()["cancel_requested"]
     wait_for(

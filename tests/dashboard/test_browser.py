@@ -61,15 +61,15 @@ def test_an_operator_runs_a_trial_and_reviews_it(server: LiveServer, page: Page,
     # the 3-D view connects through the relay while the trial runs
     wait_for(
         lambda: admin.get(f"/api/trials/{trial_id}/viewer").json()["clients"] >= 1,
-        120,
+        600,
         "a viser client through the relay",
     )
     expect(page.locator("#viewer")).to_have_attribute("src", re.compile(r"websocket=ws"))
     page.evaluate("sgtmReconnect()")  # a dropped stream: the new one resumes after the last event seen
-    expect(page.locator("#current-primitive")).to_contain_text(re.compile(r"running \w+"), timeout=120_000)
+    expect(page.locator("#current-primitive")).to_contain_text(re.compile(r"running \w+"), timeout=600_000)
     page.screenshot(path=shots / "trial-live.png", full_page=True)
 
-    expect(status).to_contain_text(FINAL, timeout=300_000)
+    expect(status).to_contain_text(FINAL, timeout=900_000)
     expect(status).to_contain_text("succeeded")
     expect(page.locator("#stream-state")).to_have_text("complete", timeout=30_000)
     events = admin.get(f"/api/trials/{trial_id}/events").json()

@@ -23,7 +23,7 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
     c = httpx.Client(base_url=srv.url, timeout=30)
     tid = c.post("/api/trials", json={"tier": 1, "seed": 5, "time_cap_s": 900}, headers=h).json()["id"]
     ev_url = f"/api/trials/{tid}/events"
-    wait_for(lambda: len(c.get(ev_url, headers=h).json()) >= 6, 120, "the trial to log six events")
+    wait_for(lambda: len(c.get(ev_url, headers=h).json()) >= 6, 600, "the trial to log six events")
     kids = srv.children()
     assert kids, "the simulated trial runs in a child process"
     before = c.get(ev_url, headers=h).json()
@@ -56,10 +56,10 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
         if policy == "requeue":
             assert trial["attempt"] == 2
             # The second attempt starts up as the first did (scene, world, imports at the workers' nice level), and
-            # gets the first attempt's 120 s: a loaded CI machine took over 60 s.
+            # gets the first attempt's hang guard: a loaded CI machine took over 60 s.
             wait_for(
                 lambda: any(e["attempt"] == 2 for e in c.get(ev_url, headers=h).json()),
-                120,
+                600,
                 "the second attempt to log events",
             )
             assert c.post(f"/api/trials/{tid}/cancel", headers=h).status_code == 200
@@ -70,7 +70,7 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
             later = c.post("/api/trials", json={"tier": 0, "seed": 1, "time_cap_s": 60}, headers=h).json()["id"]
             wait_for(
                 lambda: c.get(f"/api/trials/{later}", headers=h).json()["status"] != "queued",
-                120,
+                600,
                 "the runner to claim a later trial",
             )
             assert c.get(f"/api/trials/{tid}", headers=h).json()["status"] == "interrupted"

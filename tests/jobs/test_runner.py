@@ -70,7 +70,7 @@ async def test_robot_trials_run_one_at_a_time(tmp_path, db_url) -> None:
         async def status(i: int) -> str:
             return (await client.get(f"/api/trials/{i}", headers=op)).json()["status"]
 
-        async def until(cond, what: str, timeout_s: float = 120) -> None:
+        async def until(cond, what: str, timeout_s: float = 600) -> None:
             loop = asyncio.get_running_loop()
             end = loop.time() + timeout_s
             while not await cond():
@@ -83,6 +83,7 @@ async def test_robot_trials_run_one_at_a_time(tmp_path, db_url) -> None:
             return bool(ev)
 
         await until(lambda: acting(a), "the first robot trial to act")
+        # a worker process builds the simulated trial: on a loaded host that takes minutes, so the hang guard is long
         await until(lambda: acting(sim), "the simulated trial to run beside it")
         assert await status(b) == "queued"  # the robot is busy: the second robot trial waits
         await client.post(f"/api/trials/{a}/cancel", headers=op)
@@ -90,7 +91,7 @@ async def test_robot_trials_run_one_at_a_time(tmp_path, db_url) -> None:
         assert await status(a) == "cancelled"
         for i in (b, sim):
             await client.post(f"/api/trials/{i}/cancel", headers=op)
-        rows = await _wait_all_finished(api, [a, b, sim], 120, sample)
+        rows = await _wait_all_finished(api, [a, b, sim], 600, sample)
         assert [r["status"] for r in rows] == ["cancelled"] * 3, rows
         assert most["robot"] == 1 and robot.opened == 2
         frames = (await client.get(f"/api/trials/{a}/frames", headers=op)).json()
