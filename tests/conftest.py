@@ -1,4 +1,5 @@
-"""Shared fixtures: a fresh database per test on SQLite and on the real PostgreSQL (``SGTM_TEST_PG_URL``)."""
+"""Shared fixtures: a fresh database per test on SQLite and on the real PostgreSQL (``SGTM_TEST_PG_URL``), and a
+real ``sgtm serve`` process per module."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from server.testing.live_server import LiveServer, start
 from server.testing.postgres import scratch_database
 
 PG_URL = os.environ.get("SGTM_TEST_PG_URL", "postgresql://postgres:postgres@127.0.0.1:5432/test")
@@ -31,3 +33,13 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     if request.param == "sqlite":
         return f"sqlite+aiosqlite:///{tmp_path / 'sgtm.db'}"
     return request.getfixturevalue("pg_url")
+
+
+@pytest.fixture(scope="module")
+def server(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A real ``sgtm serve`` process on SQLite, shared by the module's tests; a module sets
+    ``LIVE_SERVER_WORKERS`` for more trial workers than one."""
+    workers = getattr(request.module, "LIVE_SERVER_WORKERS", 1)
+    s = start(tmp_path_factory.mktemp("live") / "data", workers=workers)
+    yield s
+    s.stop()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -22,7 +23,7 @@ def _field(loc: tuple) -> str:
     return ".".join(parts) or str(loc[0] if loc else "request")
 
 
-def describe(errors: list[dict]) -> str:
+def describe(errors: Sequence[dict]) -> str:
     msgs = []
     for e in errors:
         msg = str(e.get("msg", "invalid")).removeprefix("Value error, ")

@@ -130,7 +130,7 @@ def run(
 def _true_endpoints(view: tracing_views.TracingView) -> list[Keypoint]:
     """Oracle endpoints for a tracing view: the cable's two ends, in 3-D."""
     p = view.world.cable_points()
-    return [Keypoint((0.0, 0.0), 1.0, tuple(float(x) for x in p[i])) for i in (0, -1)]
+    return [Keypoint((0.0, 0.0), 1.0, (float(p[i, 0]), float(p[i, 1]), float(p[i, 2]))) for i in (0, -1)]
 
 
 def describe(fig: dict) -> list[str]:

@@ -146,7 +146,7 @@ def _bench_trials(args: argparse.Namespace) -> int:
     if args.resume and log is None:
         raise CliError("--resume needs --log FILE: the log says which trials are done")
     try:
-        if args.resume and trial_log.drop_torn_tail(log):
+        if args.resume and log is not None and trial_log.drop_torn_tail(log):
             print(f"{log}: dropped an unfinished last line (the run was interrupted while writing it)", file=sys.stderr)
         done = trial_log.read(log) if log is not None else []
     except (trial_log.TrialLogError, OSError) as e:

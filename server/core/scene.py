@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import asdict, dataclass
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
 import numpy as np
 
@@ -50,6 +50,10 @@ SCENE_FIELDS = ("knot", "tightness", "position", "separation")
 E = TypeVar("E", bound=enum.StrEnum)
 
 
+@overload
+def parse_choice(kind: type[E], value: str, what: str) -> E: ...
+@overload
+def parse_choice(kind: type[E], value: str | None, what: str) -> E | None: ...
 def parse_choice(kind: type[E], value: str | None, what: str) -> E | None:
     """``value`` as a member of ``kind``; a clear error naming the choices when it is none of them."""
     if value is None:
@@ -63,7 +67,7 @@ def parse_choice(kind: type[E], value: str | None, what: str) -> E | None:
 def _choose(kind: type[E], value: str | None, rng: np.random.Generator, what: str) -> E:
     if value is None:
         return kind(str(rng.choice([m.value for m in kind])))
-    return parse_choice(kind, value, what)  # type: ignore[return-value]
+    return parse_choice(kind, value, what)
 
 
 @dataclass(frozen=True)

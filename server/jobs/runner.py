@@ -254,13 +254,14 @@ class JobRunner:
     def _close_view(self, r: _Running) -> None:
         """Write the recording and stop the view in the background, after the job's status is stored: a slow
         disk or a stuck viser server never holds a finished trial in ``running``."""
-        if self.viz is None or not r.viewing:
+        viz = self.viz
+        if viz is None or not r.viewing:
             return
         keep = self.recording_path(r.trial_id) if r.finished else None
 
         async def close() -> None:
             try:
-                await asyncio.to_thread(self.viz.close, r.trial_id, keep)
+                await asyncio.to_thread(viz.close, r.trial_id, keep)
             except Exception:
                 log.exception("trial %s: could not save its 3-D recording", r.trial_id)
 

@@ -6,8 +6,9 @@ import os
 import socket
 from dataclasses import dataclass
 from datetime import timedelta
+from typing import Any, cast
 
-from sqlalchemy import select, update
+from sqlalchemy import CursorResult, select, update
 from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
 
 from server.db.base import utcnow
@@ -109,7 +110,7 @@ async def request_cancel(s: AsyncSession, job: Job) -> JobStatus:
             .values(status=JobStatus.CANCELLED, finished_at=utcnow())
             .execution_options(synchronize_session=False)
         )
-        if res.rowcount == 1:
+        if cast(CursorResult[Any], res).rowcount == 1:
             return JobStatus.CANCELLED
         await s.refresh(job)
     if job.status == JobStatus.RUNNING:

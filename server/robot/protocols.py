@@ -3,8 +3,8 @@ them, so a trial is the same code on both; every call awaits completion or raise
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Protocol, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -19,7 +19,7 @@ class BimanualRobot(Protocol):
     async def home(self) -> MotionResult: ...
 
     async def move(
-        self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
+        self, targets: Mapping[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
     ) -> MotionResult:
         """Synchronised Cartesian motion of the given arms through their waypoints. With ``force_limit`` (N) the
         motion ends early, holding, once the load on a gripper exceeds it (``stopped_by_force``)."""
@@ -70,11 +70,11 @@ class DepthCamera(Protocol):
 class GroundTruthSource(Protocol):
     """The simulator's side channel for scoring and the oracle backend; never read by the policy."""
 
-    def snapshot(self) -> dict:
+    def snapshot(self) -> dict[str, Any]:
         """Knot topology and workspace facts of the cable now (the ``GroundTruth`` event's payload)."""
         ...
 
-    def labels(self, obs: Observation) -> dict:
+    def labels(self, obs: Observation) -> dict[str, Any]:
         """The ``labels.json`` ground truth of a capture."""
         ...
 

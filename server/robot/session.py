@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruthSource
 
@@ -14,7 +15,7 @@ class RobotSession:
     robot: BimanualRobot
     camera: DepthCamera
     truth: GroundTruthSource | None = None
-    start_state: dict = field(default_factory=dict)  # the simulator's start-state summary; empty on hardware
+    start_state: dict[str, Any] = field(default_factory=dict)  # the simulator's start-state summary; empty on hardware
     cable_radius_m: float = 0.0025
 
     def wall_profile(self) -> dict[str, float]:

@@ -13,7 +13,7 @@ import numpy as np
 
 from server.core import Arm, MotionResult
 from server.robot.faults import RobotFault, Unreachable
-from server.robot.yumi.kinematics import KinematicsConfig, YumiKinematics
+from server.robot.yumi.kinematics import ArmKinematics, KinematicsConfig, YumiKinematics
 from server.sim.world import World
 
 
@@ -58,13 +58,16 @@ class ReachGate:
         linear = start is not None and float(np.linalg.norm(target[:3] - start[:3])) <= self.linear_max_m
         if not linear and not self.strict_paths:
             points = [target]  # the controller interpolates joints: only the target's reachability matters
+        solved = q
         for p in points:
-            q = self._step(arm, kin, prev, p, q, linear, depth=0)
+            solved = self._step(arm, kin, prev, p, solved, linear, depth=0)
             prev = p
-        self._last[arm] = q
-        return q
+        if solved is None:
+            raise Unreachable(arm.value, tuple(target.tolist()), "no waypoint to solve")
+        self._last[arm] = solved
+        return solved
 
-    def _solve(self, kin, p: np.ndarray, seed: np.ndarray | None) -> np.ndarray:
+    def _solve(self, kin: ArmKinematics, p: np.ndarray, seed: np.ndarray | None) -> np.ndarray:
         """IK for one waypoint, seeded for continuity; a seeded failure retries from the nominal seeds."""
         yaw = float(p[3]) if len(p) > 3 else 0.0
         try:
@@ -81,7 +84,14 @@ class ReachGate:
         raise err
 
     def _step(
-        self, arm: Arm, kin, a: np.ndarray | None, b: np.ndarray, q: np.ndarray | None, on_path: bool, depth: int
+        self,
+        arm: Arm,
+        kin: ArmKinematics,
+        a: np.ndarray | None,
+        b: np.ndarray,
+        q: np.ndarray | None,
+        on_path: bool,
+        depth: int,
     ) -> np.ndarray:
         """Solve waypoint ``b`` from joint state ``q`` at ``a``; a joint jump is retried on a finer subdivision
         (the IK may have switched branches between coarse waypoints) before it is refused."""
@@ -106,7 +116,7 @@ class ReachGate:
         self._last.pop(arm, None)
 
     @staticmethod
-    def _nearest_turn(kin, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    def _nearest_turn(kin: ArmKinematics, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """The same pose with wrist joints turned by whole revolutions toward ``ref`` where limits allow (joints
         with more than 2 pi of range reach one pose two ways; the path must not flip between them)."""
         q = q.copy()

@@ -13,10 +13,10 @@ import asyncio
 import contextlib
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -89,7 +89,7 @@ class SimRobot:
         self.wall = WallProfile()
         # Kinematic answers by rounded pose: planners ask about the same poses many times, and an unreachable
         # pose costs every IK restart (~0.4 s) to refuse.
-        self._reach_cache: dict[tuple, bool] = {}
+        self._reach_cache: dict[tuple[Any, ...], bool] = {}
 
     # ----------------------------------------------------------------- plumbing
     async def run(self, fn: Callable[[], T]) -> T:
@@ -142,7 +142,7 @@ class SimRobot:
         paths: dict[Arm, np.ndarray],
         force_limit: float | None,
         limits: MotionLimits,
-        detail: dict | None = None,
+        detail: dict[str, Any] | None = None,
         joint_space: bool = False,
     ) -> MotionResult:
         """Gate every waypoint of every arm, then run the motion (or skip it while nothing touches the cable).
@@ -181,7 +181,7 @@ class SimRobot:
             stopped_arm=rep.stopped_arm,
         )
 
-    def _paths(self, targets: dict[Arm, Pose | Sequence[Pose]]) -> dict[Arm, np.ndarray]:
+    def _paths(self, targets: Mapping[Arm, Pose | Sequence[Pose]]) -> dict[Arm, np.ndarray]:
         paths = {}
         for arm, t in targets.items():
             seq = [t] if isinstance(t, Pose) else list(t)
@@ -196,7 +196,7 @@ class SimRobot:
         return paths
 
     async def move(
-        self, targets: dict[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
+        self, targets: Mapping[Arm, Pose | Sequence[Pose]], speed: float | None = None, force_limit: float | None = None
     ) -> MotionResult:
         lim = self.cfg.limits
         if speed is not None:
@@ -373,7 +373,7 @@ class SimGroundTruth:
     def cable_points(self) -> np.ndarray:
         return self.robot.world.cable_points()
 
-    def snapshot(self) -> dict:
+    def snapshot(self) -> dict[str, Any]:
         w = self.robot.world
         p = w.cable_points()
         topo = topology.analyze(p)
@@ -399,7 +399,7 @@ class SimGroundTruth:
             "fell_off_table": bool((p[:, 2] < -0.05).any()),
         }
 
-    def labels(self, obs: Observation) -> dict:
+    def labels(self, obs: Observation) -> dict[str, Any]:
         held = self.camera.captures.get(obs.frame_id)
         if held is None:
             raise KeyError(f"frame {obs.frame_id} is no longer held by the simulated camera")

@@ -4,9 +4,12 @@ acceleration and wrist-velocity limits (the controller's own time scaling, done 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+
+from server.core import Arm
 
 
 @dataclass(frozen=True)
@@ -45,7 +48,7 @@ def trapezoid_progress(t: np.ndarray, length: float, v: float, a: float) -> np.n
     return np.clip(s, 0.0, length)
 
 
-def plan(paths: dict, limits: MotionLimits, dt: float) -> tuple[dict, float]:
+def plan(paths: Mapping[Arm, np.ndarray], limits: MotionLimits, dt: float) -> tuple[dict[Arm, np.ndarray], float]:
     """Sample synchronised setpoints for each arm's waypoint list (K x 4 arrays starting at the current pose).
 
     Each arm's path is measured in a combined metric (metres, with wrist turns counted at the speed ratio), so
@@ -53,7 +56,7 @@ def plan(paths: dict, limits: MotionLimits, dt: float) -> tuple[dict, float]:
     Returns ({arm: T x 4 setpoints}, duration_s).
     """
     ratio = limits.speed_mps / limits.wrist_speed_rps
-    measured = {}
+    measured: dict[Arm, tuple[np.ndarray, np.ndarray]] = {}
     for arm, w in paths.items():
         w = np.asarray(w, dtype=np.float64)
         seg = np.diff(w, axis=0)
@@ -62,13 +65,14 @@ def plan(paths: dict, limits: MotionLimits, dt: float) -> tuple[dict, float]:
     duration = max(trapezoid_duration(c[-1], limits.speed_mps, limits.accel_mps2) for _, c in measured.values())
     n = max(2, math.ceil(duration / dt) + 1)
     t = np.linspace(0.0, duration, n)
-    out = {}
+    out: dict[Arm, np.ndarray] = {}
     for arm, (w, c) in measured.items():
         if c[-1] == 0:
             out[arm] = np.repeat(w[:1], n, axis=0)
             continue
         # Every arm follows the same normalised profile, scaled to its own path length.
-        u = trapezoid_progress(t, duration_len := c[-1], *_scaled(duration, duration_len, limits))
+        length = float(c[-1])
+        u = trapezoid_progress(t, length, *_scaled(duration, length, limits))
         out[arm] = np.column_stack([np.interp(u, c, w[:, k]) for k in range(4)])
     return out, duration
 

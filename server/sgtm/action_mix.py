@@ -5,6 +5,7 @@ table re-grasps, and the trial clock split into robot motion, camera exposures, 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from server.sgtm.events import ActionFinished, ActionStarted, PlanRefused, TrialEvent, TrialFinished
 from server.sgtm.policy import RecoveryCause
@@ -13,13 +14,13 @@ from server.sgtm.primitives import Primitive
 TIME_KEYS = ("robot_s", "capture_s", "perception_s", "planning_s")
 
 
-def _empty_primitive() -> dict:
+def _empty_primitive() -> dict[str, Any]:
     return {"count": 0, "outcomes": {}, **{k: 0.0 for k in TIME_KEYS}}
 
 
-def action_mix(events: Sequence[TrialEvent]) -> dict:
+def action_mix(events: Sequence[TrialEvent]) -> dict[str, Any]:
     """The action mix of one trial (the ``action_mix`` of its result)."""
-    per: dict[str, dict] = {p.value: _empty_primitive() for p in Primitive}
+    per: dict[str, dict[str, Any]] = {p.value: _empty_primitive() for p in Primitive}
     recoveries = {c.value: 0 for c in RecoveryCause}
     refused: dict[str, dict[str, int]] = {}
     regrasps = segments = 0

@@ -6,7 +6,7 @@ import asyncio
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field, fields, replace
-from typing import Literal, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
@@ -22,7 +22,7 @@ T = TypeVar("T")
 ComputeKind = Literal["perception", "planning"]
 
 
-def frame_of(obs: Observation, truth: dict | None = None) -> Frame:
+def frame_of(obs: Observation, truth: dict[str, Any] | None = None) -> Frame:
     """A robot observation as perception's frame."""
     k = obs.intrinsics
     cam = CameraModel(k.fx, k.fy, k.cx, k.cy, k.width, k.height, np.asarray(obs.T_base_camera))
@@ -46,12 +46,12 @@ class CancelPoints:
     def __init__(self, robot: BimanualRobot, cancel: asyncio.Event) -> None:
         self._robot, self._cancel = robot, cancel
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:
         attr = getattr(self._robot, name)
         if name not in self.GUARDED:
             return attr
 
-        async def guarded(*args, **kwargs):
+        async def guarded(*args: Any, **kwargs: Any) -> Any:
             if self._cancel.is_set():
                 raise TrialCancelled()
             return await attr(*args, **kwargs)
@@ -117,7 +117,6 @@ class TrialContext:
         t0 = await self.clock()
         obs = await self.camera.capture()
         self.books.capture_s += await self.clock() - t0
-        needs = self.perception.needs_ground_truth and self.truth is not None
-        truth = self.truth.labels(obs) if needs else None
+        truth = self.truth.labels(obs) if self.perception.needs_ground_truth and self.truth is not None else None
         await self.emit(Captured(frame_id=obs.frame_id, purpose=purpose), obs)
         return frame_of(obs, truth), obs

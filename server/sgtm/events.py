@@ -121,7 +121,7 @@ Event = Annotated[
 EVENTS: TypeAdapter[Event] = TypeAdapter(Event)
 
 
-def parse_event(data: dict | str | bytes) -> Event:
+def parse_event(data: dict[str, Any] | str | bytes) -> Event:
     """One event from its dict or JSON; raises pydantic's ValidationError on anything else."""
     if isinstance(data, str | bytes):
         return EVENTS.validate_json(data)

@@ -102,7 +102,7 @@ def rule_d(events: Sequence[TrialEvent], result: TrialResult, rules: FailureRule
         if not (isinstance(e, ActionFinished) and e.primitive == "physical_trace" and e.outcome != "knot_found"):
             continue
         start = next(
-            (j for j in range(i, -1, -1) if isinstance(events[j], ActionStarted) and events[j].index == e.index), None
+            (j for j in range(i, -1, -1) if isinstance(s := events[j], ActionStarted) and s.index == e.index), None
         )
         before = _truth_before(events, start) if start is not None else None
         after = next((x for x in events[i:] if isinstance(x, GroundTruth)), None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -37,7 +38,7 @@ class Grasp:
         """The same grasp with the wrist half a turn round: the jaws are symmetric, the arm's joints are not."""
         return replace(self, yaw=self.yaw + math.pi)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {
             "px": [round(float(self.px[0]), 1), round(float(self.px[1]), 1)],
             "point": [round(float(v), 4) for v in self.point],

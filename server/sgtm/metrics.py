@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from server.sgtm.action_mix import action_mix
 from server.sgtm.events import ActionStarted, GroundTruth, TrialEvent, TrialFinished
@@ -28,14 +29,14 @@ class TrialResult:
     wall_s: float = 0.0
     reason: str = ""
     failure_modes: list[str] = field(default_factory=list)
-    action_mix: dict = field(default_factory=dict)  # where the actions and the trial time went (action_mix.py)
-    wall_profile: dict = field(default_factory=dict)  # where the wall-clock time went (simulated trials)
+    action_mix: dict[str, Any] = field(default_factory=dict)  # where the actions and trial time went (action_mix.py)
+    wall_profile: dict[str, Any] = field(default_factory=dict)  # where the wall-clock time went (simulated trials)
 
     @property
     def sim_rtf(self) -> float:
         return self.duration_s / self.wall_s if self.wall_s > 0 else 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["sim_rtf"] = round(self.sim_rtf, 3)
         for k in ("time_to_untangle_s", "time_to_terminate_s", "duration_s", "wall_s"):
@@ -95,7 +96,7 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def rate(successes: int, n: int) -> dict:
+def rate(successes: int, n: int) -> dict[str, Any]:
     lo, hi = wilson(successes, n)
     return {
         "k": successes,
@@ -113,7 +114,7 @@ def _mean(xs: Sequence[float | None]) -> float | None:
 FAILURE_MODES = ("A", "B", "C", "D", "E", "F")
 
 
-def aggregate(results: Sequence[TrialResult]) -> dict:
+def aggregate(results: Sequence[TrialResult]) -> dict[str, Any]:
     """One table column: the paper's rates (with Wilson intervals), means and failure counts."""
     n = len(results)
     succ = [r for r in results if r.untangled]

@@ -3,7 +3,9 @@ benchmark prints beside our figures."""
 
 from __future__ import annotations
 
-PAPER_TABLES: dict = {
+from typing import Any
+
+PAPER_TABLES: dict[str, Any] = {
     "tier0": {
         "trials": 12,
         "verified": (8, 12),

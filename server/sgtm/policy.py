@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -143,7 +143,7 @@ def knots_by_closeness(
                 reached[i] = (idx, f"visual trace from endpoint ({ep.px[0]:.0f}, {ep.px[1]:.0f}) reaches it")
     eps = np.array([e.px for e in percept.endpoints]).reshape(-1, 2)
 
-    def key(i: int) -> tuple:
+    def key(i: int) -> tuple[float, ...]:
         if i in reached:
             return (0, reached[i][0])
         if len(eps):
@@ -191,7 +191,13 @@ class SGTM1(Policy):
     def _was_refused(self, params: PrimitiveParams) -> bool:
         return any(type(r) is type(params) and r.to_dict() == params.to_dict() for r in self._refused)
 
-    def _shake_at(self, inp: PolicyInput, source: ShakeSource, px=None, trace=None) -> ShakeParams:
+    def _shake_at(
+        self,
+        inp: PolicyInput,
+        source: ShakeSource,
+        px: np.ndarray | Sequence[float] | None = None,
+        trace: TraceResult | None = None,
+    ) -> ShakeParams:
         cable = inp.cable_px
         if px is None:
             if source is ShakeSource.CENTROID:
@@ -212,7 +218,8 @@ class SGTM1(Policy):
             ShakeSource.CENTROID: "shake from the cable's centroid",
             ShakeSource.RANDOM: "shake from a random point",
         }
-        return [(first, label[source])] + [(p, label[ShakeSource.RANDOM]) for p in rest]
+        options: list[tuple[PrimitiveParams, str]] = [(first, label[source])]
+        return options + [(p, label[ShakeSource.RANDOM]) for p in rest]
 
     def _endpoint_order(self, inp: PolicyInput) -> list[int]:
         """Endpoints to trace from: confident ones first, then the one whose visual trace skips the most cable."""

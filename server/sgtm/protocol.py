@@ -3,6 +3,8 @@ finished trials score into, with the paper's numbers beside them."""
 
 from __future__ import annotations
 
+from typing import Any
+
 from server.core import Knot, Position, Separation, Tightness, TrialSpec
 from server.sgtm.metrics import TrialResult, aggregate
 from server.sgtm.paper import PAPER_TABLES
@@ -19,7 +21,7 @@ def protocol(
     out = []
     for tier in tiers:
         for i in range(per_tier):
-            kw: dict = {}
+            kw: dict[str, Any] = {}
             if tier == 1:
                 t, p = T1_CELLS[i % len(T1_CELLS)]
                 kw = {"tightness": t, "position": p, "knot": KNOTS[(i // len(T1_CELLS)) % 2]}
@@ -32,13 +34,13 @@ def protocol(
     return out
 
 
-def result_of(d: dict) -> TrialResult:
+def result_of(d: dict[str, Any]) -> TrialResult:
     """A stored result dict back as a ``TrialResult``."""
     d = {k: v for k, v in d.items() if k != "sim_rtf"}
     return TrialResult(**d)
 
 
-def tables(rows: list[dict]) -> dict:
+def tables(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """The paper's three tables from finished trials: tier 0 overall, tiers 1 and 2 by loose / dense."""
     by: dict[str, list[TrialResult]] = {}
     for row in rows:
@@ -46,7 +48,7 @@ def tables(rows: list[dict]) -> dict:
         key = f"tier{spec['tier']}" if spec["tier"] == 0 else f"tier{spec['tier']}_{spec.get('tightness')}"
         by.setdefault(key, []).append(res)
         by.setdefault(f"tier{spec['tier']}_all", []).append(res)
-    out = {k: aggregate(v) for k, v in sorted(by.items())}
+    out: dict[str, Any] = {k: aggregate(v) for k, v in sorted(by.items())}
     walls = [r["result"]["wall_s"] for r in rows]
     rtfs = [r["result"]["sim_rtf"] for r in rows]
     out["mean_wall_s_per_trial"] = round(sum(walls) / len(walls), 1) if walls else None

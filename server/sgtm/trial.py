@@ -12,6 +12,8 @@ import asyncio
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -39,6 +41,7 @@ from server.vision import tracing
 from server.vision.backends import make as make_perception
 from server.vision.backends.base import PerceptionBackend
 from server.vision.frame import Frame
+from server.vision.percept import TraceResult
 
 Sink = Callable[[TrialEvent, Observation | None], Awaitable[None]]
 
@@ -49,11 +52,11 @@ class TrialRun:
     events: list[TrialEvent] = field(default_factory=list)
 
 
-def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 4) -> tuple:
+def scene_inputs(perception: PerceptionBackend, frame: Frame, max_traces: int = 4) -> tuple[Any, ...]:
     """Percept, cable mask, visual traces from the endpoints and a thinned list of cable pixels."""
     percept = perception.perceive(frame)
     mask = perception.mask(frame)
-    traces = []
+    traces: list[TraceResult | None] = []
     for ep in percept.endpoints[:max_traces]:
         try:
             traces.append(tracing.trace(mask, ep.px, perception.cfg.tracing))
@@ -125,7 +128,7 @@ class TrialLoop:
     # --------------------------------------------------------------- loop
     async def _look(self, ctx: TrialContext) -> tuple[Scene, PolicyInput]:
         frame, obs = await ctx.observe("perceive")
-        (percept, mask, traces, cable_px), dt = await ctx.compute(lambda f=frame: scene_inputs(self.perception, f))
+        (percept, mask, traces, cable_px), dt = await ctx.compute(partial(scene_inputs, self.perception, frame))
         await self.emit(
             Perceived(
                 frame_id=obs.frame_id,
@@ -137,7 +140,9 @@ class TrialLoop:
         )
         return Scene(frame, mask, tuple(e.px for e in percept.endpoints)), PolicyInput(percept, traces, cable_px)
 
-    async def _execute(self, ctx: TrialContext, decision: Decision, plan, index: int) -> tuple[PrimitiveOutcome, bool]:
+    async def _execute(
+        self, ctx: TrialContext, decision: Decision, plan: Any, index: int
+    ) -> tuple[PrimitiveOutcome, bool]:
         """Run a planned primitive; returns its outcome and whether a robot fault happened."""
         prim = decision.primitive
         assert prim is not None
@@ -213,7 +218,8 @@ class TrialLoop:
                 if decision.terminate:
                     reason = "terminated"
                     break
-                if plan is None:
+                params = decision.params
+                if plan is None or params is None:  # a plan is made only for a primitive's parameters
                     idle += 1
                     if idle >= cfg.max_idle_decisions:
                         reason = "stalled"  # nothing the arms can do on several frames in a row
@@ -223,8 +229,8 @@ class TrialLoop:
                 await self.emit(
                     ActionStarted(
                         index=index,
-                        primitive=decision.primitive,
-                        params=decision.params.to_dict(),
+                        primitive=params.primitive,
+                        params=params.to_dict(),
                         reason=decision.reason,
                         recovery=decision.recovery.value if decision.recovery else None,
                     )
@@ -236,14 +242,14 @@ class TrialLoop:
                 await self.emit(
                     ActionFinished(
                         index=index,
-                        primitive=decision.primitive,
+                        primitive=params.primitive,
                         outcome=outcome.status.value,
                         duration_s=round(now - t_action, 3),
                         detail=outcome.detail,
                         timing=_timing(now - t_cycle, ctx.books.since(books0)),
                     )
                 )
-                pol.observe(decision.primitive, outcome)
+                pol.observe(params.primitive, outcome)
                 await self._snapshot(index)
                 index += 1
                 if outcome.status is Outcome.TIMEOUT:

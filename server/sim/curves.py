@@ -52,9 +52,9 @@ def serpentine(
 
 def closed_knot(kind: str, samples: int = 600) -> np.ndarray:
     """Closed parametric knot (trefoil or figure-eight), unit scale; z in [-1, 1] carries over/under."""
-    kind = parse_choice(Knot, kind, "knot kind")
+    knot = parse_choice(Knot, kind, "knot kind")
     th = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
-    if kind is Knot.OVERHAND:
+    if knot is Knot.OVERHAND:
         return np.stack([np.sin(th) + 2 * np.sin(2 * th), np.cos(th) - 2 * np.cos(2 * th), -np.sin(3 * th)], 1)
     r = 2 + np.cos(2 * th)
     return np.stack([r * np.cos(3 * th), r * np.sin(3 * th), np.sin(4 * th)], 1)

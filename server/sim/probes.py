@@ -39,7 +39,14 @@ def suspended_crossings(world: World, i: int, j: int, min_z: float = 0.03) -> in
     if len(hang) < 4:
         return 0
     # From above and across the arms (along x); along the arms the U is seen edge-on and its sides overlap.
-    return max(topology.crossing_count(hang, v) for v in ([0, 0, 1.0], [1.0, 0, 0]))
+    return max(topology.crossing_count(hang, v) for v in (np.array([0, 0, 1.0]), np.array([1.0, 0, 0])))
+
+
+def _pinched(world: World, arm: Arm) -> int:
+    v = world.pinched_vertex(arm)
+    if v is None:
+        raise RuntimeError(f"the {arm} gripper let go of the cable during the probe")
+    return v
 
 
 def _twist_between(world: World, i: int, j: int) -> float:
@@ -83,7 +90,7 @@ def twisted_loop(
     world.move({Arm.LEFT: np.array([x, -0.1, 0.15]), Arm.RIGHT: np.array([x, 0.1, 0.15])}, 0.2)
     world.move({Arm.LEFT: np.array([x, -0.1, pc.lift_z_m]), Arm.RIGHT: np.array([x, 0.1, pc.lift_z_m])}, 0.2)
     world.settle(1.0)
-    i, j = world.pinched_vertex(Arm.LEFT), world.pinched_vertex(Arm.RIGHT)
+    i, j = _pinched(world, Arm.LEFT), _pinched(world, Arm.RIGHT)
     q0 = world.data.qpos[world.cable.twist_qpos_adr].copy()
     yaw = world.gripper_pose(Arm.LEFT)[3]
     world.move({Arm.LEFT: np.array([x, -0.1, pc.lift_z_m, yaw + 2 * np.pi * turns])}, 0.3, wrist_speed_rps=1.5)
@@ -92,7 +99,7 @@ def twisted_loop(
     stored = float(np.abs(dq[i + 1 : j]).max())
     world.move({Arm.LEFT: np.array([x, -0.02, pc.lift_z_m]), Arm.RIGHT: np.array([x, 0.02, pc.lift_z_m])}, 0.1)
     world.settle(1.5)
-    coiled = topology.crossing_count(world.cable_points()[i : j + 1], [1.0, 0, 0])
+    coiled = topology.crossing_count(world.cable_points()[i : j + 1], np.array([1.0, 0, 0]))
     dangle = {Arm.LEFT: np.array([x, -0.15, pc.dangle_z_m]), Arm.RIGHT: np.array([x, 0.15, pc.dangle_z_m])}
     world.move(dangle, 0.1)
     world.settle(2.0)
@@ -116,5 +123,5 @@ def twisted_loop(
     world.grasp(Arm.RIGHT, Grip.PINCH, point=p[j])
     world.move(dangle, 0.1)
     world.settle(2.0)
-    after = suspended_crossings(world, world.pinched_vertex(Arm.LEFT), world.pinched_vertex(Arm.RIGHT))
+    after = suspended_crossings(world, _pinched(world, Arm.LEFT), _pinched(world, Arm.RIGHT))
     return TwistProbe(turns, seed, stored, coiled, crossings, crossings > 0, laid, retained, after, after > 0)

@@ -314,7 +314,7 @@ class Renderer:
         self._proj_center = (k.cx + (pad_u if off[0] > 0 else 0), k.cy + (pad_v if off[1] > 0 else 0))
         self._table_rect = np.array([*self.table.x_range_m, *self.table.y_range_m], dtype=np.float64)
         ph, pw = h + pad_v, w + pad_u
-        self._scratch = {
+        self._scratch: dict[str, np.ndarray] = {
             "prim": np.empty((h, w), np.int32),
             "frac": np.empty((h, w), np.float32),
             "cos_view": np.empty((h, w), np.float32),

@@ -457,7 +457,7 @@ class World:
             for arm in setpoints:
                 f = float(np.linalg.norm(self.gripper_load(arm)))
                 peak[arm] = max(peak[arm], f)
-                if f > force_limit_n:
+                if force_limit_n is not None and f > force_limit_n:
                     tripped.append(arm)
                     return True
             return False

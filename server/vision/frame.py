@@ -23,7 +23,8 @@ class Frame:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.gray.shape  # type: ignore[return-value]
+        h, w = self.gray.shape
+        return h, w
 
     @property
     def valid(self) -> np.ndarray:

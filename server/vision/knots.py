@@ -51,7 +51,7 @@ def _clusters(points: np.ndarray, radius: float) -> list[np.ndarray]:
     """Single-linkage groups of 2-D points (indices), for small point sets."""
     n = len(points)
     label = -np.ones(n, dtype=int)
-    groups = []
+    groups: list[np.ndarray] = []
     for i in range(n):
         if label[i] >= 0:
             continue

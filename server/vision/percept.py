@@ -17,6 +17,21 @@ def _px(p: np.ndarray | tuple[float, float]) -> list[float]:
     return [round(float(p[0]), 2), round(float(p[1]), 2)]
 
 
+def _xyz(v: list[float]) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)  # a wrong length raises ValueError, which names the schema
+    return x, y, z
+
+
+def _box(v: list[float]) -> tuple[float, float, float, float]:
+    u0, v0, u1, v1 = (float(c) for c in v)
+    return u0, v0, u1, v1
+
+
+def _pull_points(v: list[list[float]]) -> tuple[tuple[float, float], tuple[float, float]]:
+    a, b = v
+    return (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
+
+
 @dataclass(frozen=True)
 class Keypoint:
     """An endpoint detection: pixel (u, v), its 3-D point in the base frame when depth is valid, and a score."""
@@ -75,16 +90,16 @@ class Percept:
                 Keypoint(
                     (float(e["px"][0]), float(e["px"][1])),
                     float(e.get("score", 1.0)),
-                    tuple(e["point"]) if e.get("point") is not None else None,
+                    _xyz(e["point"]) if e.get("point") is not None else None,
                 )
                 for e in d["endpoints"]
             ]
             knots = [
                 KnotDetection(
-                    tuple(float(x) for x in k["box"]),
+                    _box(k["box"]),
                     str(k["class"]),
                     float(k.get("score", 1.0)),
-                    tuple((float(p[0]), float(p[1])) for p in k["pull_points"]),
+                    _pull_points(k["pull_points"]),
                 )
                 for k in d["knots"]
             ]

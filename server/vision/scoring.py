@@ -32,7 +32,7 @@ class Counts:
         return self.tp / (self.tp + self.fn) if self.tp + self.fn else None
 
     def to_dict(self) -> dict:
-        r = {"tp": self.tp, "fp": self.fp, "fn": self.fn}
+        r: dict[str, float | None] = {"tp": self.tp, "fp": self.fp, "fn": self.fn}
         for k in ("precision", "recall"):
             v = getattr(self, k)
             r[k] = None if v is None else round(v, 4)

@@ -17,12 +17,12 @@ class SegmentationConfig:
 
 def segment(gray: np.ndarray, cfg: SegmentationConfig = SegmentationConfig()) -> np.ndarray:
     """Boolean H x W cable mask."""
-    mask = (gray > cfg.threshold).astype(np.uint8)
+    mask: np.ndarray = (gray > cfg.threshold).astype(np.uint8)
     if cfg.close_px > 1:
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((cfg.close_px, cfg.close_px), np.uint8))
     if cfg.min_area_px > 1:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         keep = np.zeros(n, dtype=bool)
         keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= cfg.min_area_px
-        mask = keep[labels]
+        return keep[labels]
     return mask.astype(bool)

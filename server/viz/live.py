@@ -48,8 +48,8 @@ class LiveScene:
             "Ground-truth cable", True, hint="the simulator's cable polyline"
         )
         self._show_cable.on_update(lambda _e: self._set_cable_visible(self._show_cable.value))
-        self._cable = None
-        self._det_nodes: list = []
+        self._cable: viser.LineSegmentsHandle | None = None
+        self._det_nodes: list[viser.SceneNodeHandle] = []
         self.server.scene.add_grid(
             "/table", width=1.2, height=1.2, cell_size=0.1, section_size=0.5, position=(0.45, 0.0, 0.0)
         )
@@ -166,7 +166,8 @@ class LiveScene:
         """Replace the previous perception step's nodes (absolute positions: no parent transforms to track)."""
         for h in self._det_nodes:
             h.remove()
-        scene, nodes = self.server.scene, []
+        scene = self.server.scene
+        nodes: list[viser.SceneNodeHandle] = []
         for i, p in enumerate(det.get("endpoints", [])):
             nodes.append(
                 scene.add_icosphere(f"/detections/endpoint{i}", radius=0.012, color=(60, 220, 60), position=tuple(p))

@@ -4,23 +4,16 @@ Last-Event-ID, frames, metrics, and a cancel that lands in the middle of a primi
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 
 import cv2
 import httpx
 import numpy as np
 import pytest
 
-from server.testing.live_server import LiveServer, start, wait_for
+from server.testing.live_server import LiveServer, wait_for
 
 pytestmark = pytest.mark.slow
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory) -> Iterator[LiveServer]:
-    s = start(tmp_path_factory.mktemp("live") / "data", workers=2)
-    yield s
-    s.stop()
+LIVE_SERVER_WORKERS = 2  # two trials at once: the stream test's and the cancel test's
 
 
 def _sse(client: httpx.Client, url: str, headers: dict, stop_after: int | None = None) -> list[dict]:

@@ -8,12 +8,9 @@ import time
 from pathlib import Path
 from urllib.parse import unquote
 
-import msgspec
 import pytest
-import viser
 from starlette.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
-from viser import _messages
 
 from server.api.routes import viewer
 from server.app import create_app
@@ -21,23 +18,9 @@ from server.config import Settings
 from server.viz.live import VizHub
 from tests.helpers.api import ADMIN_PASSWORD
 from tests.helpers.db import ONLY_SQLITE
+from tests.helpers.viser_client import CAMERA, SUBPROTOCOL
 
-SUBPROTOCOL = f"viser-v{viser.__version__}"
 pytestmark = ONLY_SQLITE  # the relay does not depend on the database
-
-CAMERA = msgspec.msgpack.encode(
-    _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(0.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=10.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.0),
-        up_direction=(0.0, 0.0, 1.0),
-    ).as_serializable_dict()
-)
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import httpx
 import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
-from server.testing.live_server import LiveServer, start
+from server.testing.live_server import LiveServer
 
 CHROMIUM = os.environ.get("SGTM_CHROMIUM", "/usr/bin/chromium")
 ARTIFACTS = Path(os.environ.get("SGTM_TEST_ARTIFACTS", Path(__file__).resolve().parents[2] / "test-artifacts"))
@@ -47,13 +47,6 @@ def page(browser: Browser) -> Iterator[Page]:
     ctx.set_default_timeout(30_000)
     yield ctx.new_page()
     ctx.close()
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory) -> Iterator[LiveServer]:
-    s = start(tmp_path_factory.mktemp("dashboard") / "data", workers=1)
-    yield s
-    s.stop()
 
 
 @pytest.fixture(scope="module")

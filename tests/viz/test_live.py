@@ -6,30 +6,14 @@ import socket
 import time
 from pathlib import Path
 
-import msgspec
 import numpy as np
 import pytest
-import viser
 import websockets
 from viser import _messages
 from websockets.asyncio.client import connect
 
 from server.viz.live import LiveScene, VizHub
-
-SUBPROTOCOL = f"viser-v{viser.__version__}"
-CAMERA = msgspec.msgpack.encode(
-    _messages.ViewerCameraMessage(
-        wxyz=(1.0, 0.0, 0.0, 0.0),
-        position=(0.0, 0.0, 1.0),
-        fov=1.0,
-        near=0.01,
-        far=10.0,
-        image_height=480,
-        image_width=640,
-        look_at=(0.0, 0.0, 0.0),
-        up_direction=(0.0, 0.0, 1.0),
-    ).as_serializable_dict()
-)
+from tests.helpers.viser_client import CAMERA, SUBPROTOCOL
 
 
 def _listening_addresses(port: int) -> set[str]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import secrets
 from datetime import timedelta
+from typing import Literal, TypeVar
 
 from fastapi import APIRouter, HTTPException, Request, Response
 from sqlalchemy import select, update
@@ -14,13 +15,15 @@ from server.db.base import utcnow
 from server.db.credentials import hash_token, new_token, verify_password
 from server.db.models import ApiToken, User, UserSession
 
+T = TypeVar("T", bound=TokenOut)
+
 router = APIRouter(tags=["accounts"])
 
 # Verified against when the username is unknown, so both cases take the same time.
 _DUMMY_HASH = "scrypt$16384$8$1$AAAAAAAAAAAAAAAAAAAAAA$" + "A" * 43
 
 
-def _me(user: User, via: str, csrf: str | None = None) -> MeOut:
+def _me(user: User, via: Literal["session", "token"], csrf: str | None = None) -> MeOut:
     return MeOut(
         id=user.id,
         username=user.username,
@@ -84,7 +87,7 @@ async def me(p: Viewer) -> MeOut:
     return _me(p.user, p.via)
 
 
-def _token_out(t: ApiToken, cls=TokenOut, **extra) -> TokenOut:
+def _token_out(t: ApiToken, cls: type[T] = TokenOut, **extra: str) -> T:  # type: ignore[assignment]
     return cls(
         id=t.id,
         name=t.name,

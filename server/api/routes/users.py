@@ -53,7 +53,7 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
         admins = await s.scalar(
             select(func.count()).select_from(User).where(User.role == Role.ADMIN, User.active.is_(True))
         )
-        if admins <= 1:
+        if (admins or 0) <= 1:
             raise HTTPException(409, "this is the last active admin; make another admin first")
     if body.password is not None:
         u.password_hash = await hashing(hash_password, body.password)

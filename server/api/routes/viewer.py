@@ -65,7 +65,7 @@ async def viewer_state(trial_id: IdPath, request: Request, p: Viewer, s: Db) -> 
     return ViewerOut(
         live=live,
         closing=closing,
-        clients=svc.viz.clients(trial_id) if live else 0,
+        clients=svc.viz.clients(trial_id) if live and svc.viz is not None else 0,
         recording=f"/api/trials/{trial_id}/scene.viser" if has_rec else None,
         websocket_path=f"/viewer/ws/{trial_id}?ticket={ticket}" if live else None,
         replay_path=f"/viewer/recordings/{trial_id}.viser?ticket={ticket}" if has_rec else None,

@@ -8,6 +8,7 @@ an unreachable, joint-limited or near-singular target raises a typed fault (fail
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,7 +160,7 @@ class ArmKinematics:
         )
         return q if ok else None
 
-    def _starts(self, seeds: list[np.ndarray] | None, target: np.ndarray | None = None):
+    def _starts(self, seeds: list[np.ndarray] | None, target: np.ndarray | None = None) -> Iterator[np.ndarray]:
         """Given seeds, the nice state, then random restarts. The restarts are drawn from the target itself, so a
         pose gets the same answer whenever it is asked (a planner's check and the motion's own agree)."""
         yield from (np.asarray(q, dtype=float) for q in (seeds or []))

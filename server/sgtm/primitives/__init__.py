@@ -35,7 +35,7 @@ from server.sgtm.primitives.types import (
 
 @dataclass(frozen=True)
 class PrimitiveSpec:
-    plan: Callable[[TrialContext, Scene | None, Any], Any]
+    plan: Callable[[TrialContext, Any, Any], Any]  # (ctx, the scene, or None for shake, its params) -> a plan
     execute: Callable[[TrialContext, Any], Awaitable[PrimitiveOutcome]]
 
 

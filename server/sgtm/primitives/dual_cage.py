@@ -4,7 +4,7 @@ they reach, wiggling the wrists 15 x 0.2 rad; stop and reset when the load passe
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -22,7 +22,7 @@ class DualCageParams(PrimitiveParams):
     primitive: ClassVar[Primitive] = Primitive.DUAL_CAGE
     knot: KnotDetection
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"knot": self.knot.to_dict()}
 
 
@@ -38,7 +38,7 @@ def wiggle(start: np.ndarray, end: np.ndarray, yaw: float, n: int, amp: float) -
 def _pull_direction(left: Grasp, right: Grasp, min_sideways: float) -> np.ndarray:
     """Along the line through the two cages, turned toward the robot's left-right axis until each arm pulls
     toward its own side of the body."""
-    d = left.point[:2] - right.point[:2]
+    d: np.ndarray = left.point[:2] - right.point[:2]
     d = d / max(float(np.linalg.norm(d)), 1e-9)
     if d[1] < min_sideways:
         y = np.array([0.0, 1.0])

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from server.core import Arm, Grip, Pose
+from server.sgtm.config import GraspConfig
 from server.sgtm.context import TrialContext
 from server.sgtm.grasp_planner import Grasp, NoGrasp, grasp_candidates
 from server.sgtm.primitives.types import Scene
@@ -17,7 +18,8 @@ from server.vision.percept import TraceResult
 
 def above(point: np.ndarray | Sequence[float], dz: float) -> np.ndarray:
     """A point ``dz`` above another."""
-    return np.asarray(point, dtype=np.float64) + np.array([0.0, 0.0, dz])
+    lifted: np.ndarray = np.asarray(point, dtype=np.float64) + np.array([0.0, 0.0, dz])
+    return lifted
 
 
 def other_arm(arm: Arm) -> Arm:
@@ -72,13 +74,25 @@ def plan(
     way; ``wide`` widens the search when any cable point will do. Raises ``NoGrasp`` (``unreachable`` when
     grasps exist but no arm reaches them)."""
     gc = ctx.cfg.grasp
-    kw = {"avoid": avoid, "cable_radius_m": ctx.cable_radius_m, "keep_off_px": scene.endpoints_px}
+
+    def candidates(cfg: GraspConfig, max_px: float | None = None) -> list[Grasp]:
+        return grasp_candidates(
+            scene.frame,
+            scene.mask,
+            px,
+            cfg,
+            avoid=avoid,
+            cable_radius_m=ctx.cable_radius_m,
+            max_px=max_px,
+            keep_off_px=scene.endpoints_px,
+        )
+
     try:
-        cands = grasp_candidates(scene.frame, scene.mask, px, gc, **kw)
+        cands = candidates(gc)
     except NoGrasp:
         if not wide:
             raise
-        cands = grasp_candidates(scene.frame, scene.mask, px, gc.wide(), max_px=gc.wide_max_px, **kw)
+        cands = candidates(gc.wide(), max_px=gc.wide_max_px)
     for g in cands[: gc.max_reach_checks]:
         for arm in arms:
             for variant in (g, g.turned()):

@@ -4,7 +4,7 @@ the other arm sweeps the traced slack aside, so the knot lies apart for the next
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -21,7 +21,7 @@ class IsolateParams(PrimitiveParams):
     slider: Arm
     puller: Arm
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"slider": self.slider.value, "puller": self.puller.value}
 
 

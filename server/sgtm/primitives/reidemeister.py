@@ -4,7 +4,7 @@ the workspace, spreading the slack to reveal the knots."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -22,7 +22,7 @@ class ReidemeisterParams(PrimitiveParams):
     endpoints: tuple[tuple[float, float], tuple[float, float]]
     traces: tuple[TraceResult | None, TraceResult | None] = (None, None)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"endpoints": [[round(v, 1) for v in p] for p in self.endpoints]}
 
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from functools import partial
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -38,8 +39,8 @@ class TraceParams(PrimitiveParams):
     trace: TraceResult | None
     from_endpoint: bool = False  # start at the endpoint, not at visual tracing's grasp point
 
-    def to_dict(self) -> dict:
-        d = {"endpoint_px": [round(v, 1) for v in self.endpoint_px]}
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"endpoint_px": [round(v, 1) for v in self.endpoint_px]}
         if self.trace is not None:
             d["grasp_px"] = [round(v, 1) for v in self.trace.grasp_px]
             d["trace_end"] = self.trace.end.value
@@ -167,8 +168,15 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
     # Slide along the cable's own direction at the grasp, lifted straight up, so the untraced cable still lies
     # ahead on the table and is drawn straight through the cage (a station elsewhere made it double back
     # under the held stretch and jam at 15 N in the simulator).
-    kw = {"cable_radius_m": ctx.cable_radius_m, "keep_off_px": scene.endpoints_px}
-    gp_cands = grasp_candidates(scene.frame, scene.mask, pull_px, gc, avoid=(gs.point,), **kw)
+    gp_cands = grasp_candidates(
+        scene.frame,
+        scene.mask,
+        pull_px,
+        gc,
+        avoid=(gs.point,),
+        cable_radius_m=ctx.cable_radius_m,
+        keep_off_px=scene.endpoints_px,
+    )
     ahead = gs.point[:2] - gp_cands[0].point[:2]
     k_slide = int(np.argmin(np.linalg.norm(trace.path - np.asarray(gs.px), axis=1))) if len(trace.path) else 0
     if len(trace.path) > k_slide + c.ahead_min_px:
@@ -187,10 +195,12 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
     for slider in (first, other_arm(first)):
         puller = other_arm(slider)
         gs_ok = _reachable_as(ctx, slider, gs)
-        gp_ok = gs_ok and next(
-            (v for g in gp_cands[: gc.max_reach_checks] if (v := _reachable_as(ctx, puller, g)) is not None), None
+        if gs_ok is None:
+            continue
+        gp_ok = next(
+            (r for g in gp_cands[: gc.max_reach_checks] if (r := _reachable_as(ctx, puller, g)) is not None), None
         )
-        if gs_ok is None or gp_ok is None:
+        if gp_ok is None:
             continue
         s_home, max_behind = _tracing_station(ctx, slider, puller, gs_ok.point, front, yaw)
         traced = max(traced_m, float(np.linalg.norm(gs_ok.point[:2] - gp_ok.point[:2])))
@@ -373,7 +383,7 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         speed=c.transfer_speed_mps,
     )
     await robot.wait(c.settle_s)
-    detail: dict = {
+    detail: dict[str, Any] = {
         "slider": slider.value,
         "puller": puller.value,
         "segments": 0,
@@ -433,9 +443,7 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         remaining = max(c.cable_length_m - traced_m, 0.0)
         frame, obs = await ctx.observe("stop_condition")
         slider_pos = np.asarray((await robot.state()).poses[slider].position)
-        res, dt = await ctx.compute(
-            lambda f=frame, p=slider_pos, r=remaining: ctx.perception.stop_condition(f, p, front, r)
-        )
+        res, dt = await ctx.compute(partial(ctx.perception.stop_condition, frame, slider_pos, front, remaining))
         await ctx.emit(
             StopChecked(
                 frame_id=obs.frame_id,

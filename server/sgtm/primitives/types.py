@@ -6,7 +6,7 @@ from __future__ import annotations
 import enum
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -44,7 +44,7 @@ FAILED = frozenset({Outcome.NO_GRASP, Outcome.UNREACHABLE, Outcome.GRASP_MISSED,
 @dataclass
 class PrimitiveOutcome:
     status: Outcome
-    detail: dict = field(default_factory=dict)
+    detail: dict[str, Any] = field(default_factory=dict)
 
 
 class PrimitiveParams(ABC):
@@ -54,7 +54,7 @@ class PrimitiveParams(ABC):
     primitive: ClassVar[Primitive]
 
     @abstractmethod
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """The parameters as the ``action_started`` event logs them."""
 
 
