@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-trials lint clean
+.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-labels bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -29,7 +29,7 @@ test-fast: setup
 	bash scripts/ensure_postgres.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q -m "not slow"
 
-bench: setup bench-api bench-dashboard
+bench: setup bench-api bench-dashboard bench-labels
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
 
@@ -40,6 +40,10 @@ bench-api: setup
 bench-dashboard: setup
 	bash scripts/ensure_chromium.sh
 	$(BIN)/sgtm bench dashboard
+
+bench-labels: setup
+	bash scripts/ensure_chromium.sh
+	$(BIN)/sgtm bench labels
 
 # The paper's protocol (12 trials per tier) for both perception backends, resumable from its logs (docs/benchmarks.md).
 bench-trials: setup

@@ -15,7 +15,7 @@ from sqlalchemy import func, select
 
 from server.api import errors
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
-from server.api.routes import auth, batches, frames, health, metrics, pages, trials, users, viewer
+from server.api.routes import auth, batches, frames, health, labels, metrics, pages, trials, users, viewer
 from server.api.state import Services
 from server.api.throttle import LoginThrottle
 from server.config import Settings
@@ -108,6 +108,7 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         frames.router,
         metrics.router,
         batches.router,
+        labels.router,
         viewer.router,
         health.router,
     ):

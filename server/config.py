@@ -29,6 +29,7 @@ class Settings(BaseSettings):
     batch_priority: int = 10  # batch trials queue behind single launches (lower runs first)
     run_jobs: bool = True  # False: a web-only process; its jobs wait for a service process that runs jobs
     viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
+    label_lease_s: float = Field(600.0, gt=0)  # an image opened for labelling is held for its labeller this long
 
     # Accounts and HTTP
     admin_password: str | None = None  # SGTM_ADMIN_PASSWORD; otherwise random, printed once on first start

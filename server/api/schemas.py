@@ -26,7 +26,9 @@ def _strict_int(v: Any) -> Any:
 Tier = Annotated[Literal[0, 1, 2], BeforeValidator(_strict_int)]
 
 
-class _Request(BaseModel):
+class RequestBody(BaseModel):
+    """Every request body: unknown fields refused, strings stripped, NUL refused."""
+
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
 
     @field_validator("*", mode="after")
@@ -44,7 +46,7 @@ def _known(value: str | None, options, what: str) -> str | None:
     return value
 
 
-class TrialCreate(_Request):
+class TrialCreate(RequestBody):
     tier: Tier
     seed: StrictInt | None = Field(None, ge=0, le=MAX_INT, description="omitted: a random seed, stored")
     knot: Knot | None = None
@@ -70,7 +72,7 @@ class TrialCreate(_Request):
         return self
 
 
-class BatchCreate(_Request):
+class BatchCreate(RequestBody):
     tiers: list[Tier] = Field([0, 1, 2], min_length=1, max_length=3)
     per_tier: StrictInt = Field(12, ge=1, le=100)
     seed: StrictInt = Field(0, ge=0, le=MAX_INT - 100)
@@ -89,7 +91,7 @@ class BatchCreate(_Request):
         return v
 
 
-class FailureCreate(_Request):
+class FailureCreate(RequestBody):
     mode: Mode
     note: str = Field("", max_length=4000)
     refers_to: StrictInt | None = Field(None, ge=1, le=MAX_INT, description="an automatic record's id")
@@ -102,24 +104,24 @@ class FailureCreate(_Request):
         return self
 
 
-class Login(_Request):
+class Login(RequestBody):
     username: str = Field(min_length=1, max_length=64)
     password: str = Field(min_length=1, max_length=256)
 
 
-class UserCreate(_Request):
+class UserCreate(RequestBody):
     username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
     password: str = Field(min_length=8, max_length=256)
     role: Role = Role.VIEWER
 
 
-class UserPatch(_Request):
+class UserPatch(RequestBody):
     password: str | None = Field(None, min_length=8, max_length=256)
     role: Role | None = None
     active: bool | None = Field(None, strict=True)
 
 
-class TokenCreate(_Request):
+class TokenCreate(RequestBody):
     name: str = Field(min_length=1, max_length=100)
     role: Role | None = Field(None, description="at most your own role; omitted: your role")
     expires_in_days: float | None = Field(None, gt=0, le=3650)

@@ -25,7 +25,7 @@ FINAL = ("succeeded", "failed", "cancelled", "interrupted")
 TARGET_EVENT_MS = 1000.0
 
 
-def _browser(pw):
+def launch_chromium(pw):
     if not Path(CHROMIUM).exists():
         raise SystemExit(
             f"sgtm bench dashboard: {CHROMIUM} is missing; run scripts/ensure_chromium.sh "
@@ -36,7 +36,7 @@ def _browser(pw):
     )
 
 
-def _sign_in(page, url: str) -> None:
+def sign_in_admin(page, url: str) -> None:
     page.goto(f"{url}/login")
     page.get_by_label("Username").fill("admin")
     page.get_by_label("Password").fill(ADMIN_PASSWORD)
@@ -44,7 +44,7 @@ def _sign_in(page, url: str) -> None:
     page.wait_for_url(f"{url}/trials")
 
 
-def _stats(ms: list[float]) -> dict:
+def latency_stats(ms: list[float]) -> dict:
     if not ms:
         return {"n": 0}
     return {
@@ -66,7 +66,7 @@ def _watch_trial(browser, srv: LiveServer, api: httpx.Client, seed: int, cap_s: 
         "window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
         "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});"
     )
-    _sign_in(page, srv.url)
+    sign_in_admin(page, srv.url)
     tid = api.post("/api/trials", json={"tier": 1, "seed": seed, "time_cap_s": cap_s}).json()["id"]
     page.goto(f"{srv.url}/trials/{tid}")
     wait_for(lambda: any(w in page.get_by_role("status").inner_text() for w in FINAL), 600, f"trial {tid} to finish")
@@ -98,7 +98,7 @@ def _list_of_500(browser, srv: LiveServer, api: httpx.Client, n: int, progress: 
         "window.__longTasks = []; new PerformanceObserver((l) => { for (const e of l.getEntries()) "
         "window.__longTasks.push(e.duration); }).observe({type: 'longtask', buffered: true});"
     )
-    _sign_in(page, srv.url)
+    sign_in_admin(page, srv.url)
     loads = []
     for path in ("/trials", "/trials?page=10", "/trials?tier=2", "/metrics"):
         t0 = time.perf_counter()
@@ -131,7 +131,7 @@ def _list_of_500(browser, srv: LiveServer, api: httpx.Client, n: int, progress: 
         "listed": total_text,
         "page_loads": loads,
         "live_refreshes_in_10_s": len(refreshes),
-        "fragment": _stats(frag),
+        "fragment": latency_stats(frag),
         "longtasks": len(longtasks),
         "longest_task_ms": round(max(longtasks), 1) if longtasks else 0.0,
     }
@@ -142,7 +142,7 @@ def run(trials: int = 2, cap_s: float = 20.0, list_size: int = 500, progress: bo
 
     out: dict = {"target_event_ms": TARGET_EVENT_MS}
     with tempfile.TemporaryDirectory(prefix="sgtm-bench-dash-") as tmp, sync_playwright() as pw:
-        browser = _browser(pw)
+        browser = launch_chromium(pw)
         srv = start(Path(tmp) / "live", workers=1)
         try:
             api = httpx.Client(base_url=srv.url, headers=srv.token(), timeout=30)
@@ -157,7 +157,7 @@ def run(trials: int = 2, cap_s: float = 20.0, list_size: int = 500, progress: bo
                 lat = [x for r in rs for x in r["live"]]
                 lt = [x for r in rs for x in r["longtask_ms"]]
                 out[mode] = {
-                    **_stats(lat),
+                    **latency_stats(lat),
                     "trials": len(rs),
                     "events": sum(r["events"] for r in rs),
                     "over_target": sum(x > TARGET_EVENT_MS for x in lat),

@@ -1,4 +1,4 @@
-"""``sgtm serve``, ``sgtm db upgrade|set-password`` and ``sgtm bench api|dashboard``: the service's command
+"""``sgtm serve``, ``sgtm db upgrade|set-password`` and ``sgtm bench api|dashboard|labels``: the service's command
 line."""
 
 from __future__ import annotations
@@ -162,6 +162,16 @@ def _bench_dashboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_labels(args: argparse.Namespace) -> int:
+    from server.bench.labels import describe, run
+
+    if args.frames < 1 or args.images < 2 or args.iterations < 1 or args.iterations >= args.images:
+        raise CliError("--frames must be at least 1, and --iterations at least 1 and below --images")
+    out = run(frames=args.frames, images=args.images, iterations=args.iterations, progress=not args.json)
+    print(json.dumps(out) if args.json else "\n".join(describe(out)))
+    return 0
+
+
 def _db_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
     p.add_argument(
@@ -215,3 +225,12 @@ def register(sub, bench) -> None:
     bd.add_argument("--list-size", type=int, default=500, help="trials in the list")
     bd.add_argument("--json", action="store_true")
     bd.set_defaults(func=_bench_dashboard)
+
+    bl = bench.add_parser(
+        "labels", help="simulated label-set generation rate, and the label page's latency in Chromium"
+    )
+    bl.add_argument("--frames", type=int, default=6, help="simulated frames to generate and time")
+    bl.add_argument("--images", type=int, default=500, help="images in the set the page is timed on")
+    bl.add_argument("--iterations", type=int, default=40, help="images labelled, saved and left with 'next'")
+    bl.add_argument("--json", action="store_true")
+    bl.set_defaults(func=_bench_labels)

@@ -21,6 +21,18 @@ def alembic_config(url: str) -> Config:
     return cfg
 
 
+def head() -> str:
+    """The newest revision the shipped migrations reach."""
+    from alembic.script import ScriptDirectory
+
+    cfg = Config()
+    cfg.set_main_option("script_location", str(MIGRATIONS))
+    rev = ScriptDirectory.from_config(cfg).get_current_head()
+    if rev is None:
+        raise RuntimeError(f"no migrations in {MIGRATIONS}")
+    return rev
+
+
 def upgrade(url: str, revision: str = "head") -> None:
     """Bring the database to ``revision``. Blocking; from async code use ``upgrade_async``."""
     command.upgrade(alembic_config(url), revision)

@@ -6,33 +6,44 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.ext.asyncio import async_sessionmaker
 
 from server.config import Settings
-from server.db.models import Job, JobKind, JobStatus, Trial
+from server.db.models import Job, JobKind, JobStatus, LabelSet, Trial
 from server.jobs import store
 from server.jobs.bus import EventBus
+from server.jobs.child_process import supervise
 from server.jobs.ingest import TrialIngest
 from server.jobs.robot_backend import NoRobot, RobotBackend
 from server.jobs.trial_process import TrialProcess
 from server.viz.live import VizHub
 
 log = logging.getLogger("sgtm.jobs")
+WORKER_KINDS = (JobKind.SIM_TRIAL, JobKind.LABEL_SET)  # the kinds that run in worker processes
 
 
 @dataclass
 class _Running:
     job_id: int
-    trial_id: int
+    trial_id: int | None  # None for a label set's generation
     kind: JobKind
     task: asyncio.Task | None = None
     cancel: asyncio.Event = field(default_factory=asyncio.Event)
     viewing: bool = False  # a live 3-D view was opened for it
     finished: bool = False  # the trial logged trial_finished: its 3-D recording is kept
+
+    @property
+    def trial(self) -> int:
+        """The trial this job runs (trial jobs only)."""
+        if self.trial_id is None:
+            raise RuntimeError(f"job {self.job_id} runs no trial")
+        return self.trial_id
 
 
 def spec_of(job: Job, trial: Trial) -> dict:
@@ -79,9 +90,10 @@ class JobRunner:
         return self.settings.data_dir
 
     def slots(self, kind: JobKind) -> int:
-        busy = sum(r.kind == kind for r in self.running.values())
-        cap = self.settings.workers if kind == JobKind.SIM_TRIAL else 1  # one robot: one serial queue
-        return cap - busy
+        if kind == JobKind.ROBOT_TRIAL:  # one robot: one serial queue
+            return 1 - sum(r.kind == kind for r in self.running.values())
+        # simulated trials and label-set generation share the worker processes
+        return self.settings.workers - sum(r.kind in WORKER_KINDS for r in self.running.values())
 
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -152,7 +164,7 @@ class JobRunner:
     async def _claim_loop(self) -> None:
         while not self._stopping:
             claimed = False
-            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL):
+            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET):
                 while self.slots(kind) > 0:
                     try:
                         job_id = await store.claim(self.sm, kind, self.worker_id)
@@ -210,6 +222,9 @@ class JobRunner:
 
     # ------------------------------------------------------------------ execution
     async def _launch(self, job_id: int, kind: JobKind) -> None:
+        if kind == JobKind.LABEL_SET:
+            await self._launch_label_set(job_id)
+            return
         async with self.sm() as s:
             job = await s.get(Job, job_id)
             trial = await s.scalar(select(Trial).where(Trial.job_id == job_id))
@@ -221,7 +236,20 @@ class JobRunner:
         runner = self._run_sim if kind == JobKind.SIM_TRIAL else self._run_robot
         r.task = asyncio.create_task(self._guard(r, runner(r, spec_of(job, trial), job.attempt)), name=f"job-{job_id}")
 
-    async def _guard(self, r: _Running, coro) -> None:
+    async def _launch_label_set(self, job_id: int) -> None:
+        from server.jobs.label_set_job import run_label_set
+
+        async with self.sm() as s:
+            set_id = await s.scalar(select(LabelSet.id).where(LabelSet.job_id == job_id))
+        if set_id is None:
+            await store.finish(self.sm, job_id, JobStatus.FAILED, "job has no label set")
+            return
+        r = _Running(job_id, None, JobKind.LABEL_SET)
+        self.running[job_id] = r
+        work = run_label_set(self.sm, self.settings, set_id, r.cancel)
+        r.task = asyncio.create_task(self._guard(r, work), name=f"job-{job_id}")
+
+    async def _guard(self, r: _Running, coro: Coroutine[Any, Any, tuple[JobStatus, str | None]]) -> None:
         try:
             status, error = await coro
             await store.finish(self.sm, r.job_id, status, error, wid=self.worker_id)
@@ -232,7 +260,8 @@ class JobRunner:
             await store.finish(self.sm, r.job_id, JobStatus.FAILED, f"{type(e).__name__}: {e}", wid=self.worker_id)
         finally:
             self.running.pop(r.job_id, None)
-            self.bus.publish(r.trial_id)
+            if r.trial_id is not None:
+                self.bus.publish(r.trial_id)
             self.wake()
             if not self._stopping:  # on shutdown the app closes every view itself
                 self._close_view(r)
@@ -245,61 +274,46 @@ class JobRunner:
         if self.viz is None:
             return False
         try:
-            await asyncio.to_thread(self.viz.open, r.trial_id)
+            await asyncio.to_thread(self.viz.open, r.trial)
             r.viewing = True
         except Exception:  # the 3-D view is a convenience: a trial runs without it
-            log.exception("trial %s: could not start its 3-D view", r.trial_id)
+            log.exception("trial %s: could not start its 3-D view", r.trial)
         return r.viewing
 
     def _close_view(self, r: _Running) -> None:
         """Write the recording and stop the view in the background, after the job's status is stored: a slow
         disk or a stuck viser server never holds a finished trial in ``running``."""
         viz = self.viz
-        if viz is None or not r.viewing:
+        if viz is None or not r.viewing or r.trial_id is None:
             return
-        keep = self.recording_path(r.trial_id) if r.finished else None
+        keep = self.recording_path(r.trial) if r.finished else None
 
         async def close() -> None:
             try:
-                await asyncio.to_thread(viz.close, r.trial_id, keep)
+                await asyncio.to_thread(viz.close, r.trial, keep)
             except Exception:
-                log.exception("trial %s: could not save its 3-D recording", r.trial_id)
+                log.exception("trial %s: could not save its 3-D recording", r.trial)
 
-        task = asyncio.create_task(close(), name=f"view-close-{r.trial_id}")
+        task = asyncio.create_task(close(), name=f"view-close-{r.trial}")
         self._closing_views.add(task)
         task.add_done_callback(self._closing_views.discard)
 
     async def _run_sim(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
-        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
+        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial, attempt)
         ingest.dir.mkdir(parents=True, exist_ok=True)
         proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice, scene=await self._open_view(r))
         error: str | None = None
 
-        async def on_cancel() -> None:
-            await r.cancel.wait()
-            proc.cancel()
-            await asyncio.sleep(self.settings.cancel_grace_s)
-            proc.kill()
+        async def handle(kind: str, payload: Any) -> None:
+            nonlocal error
+            if kind == "event":
+                await ingest.event(payload)
+            elif kind == "scene" and self.viz is not None:
+                self.viz.push(r.trial, payload)
+            elif kind == "error":
+                error = str(payload)
 
-        canceller = asyncio.create_task(on_cancel())
-        try:
-            async for kind, payload in proc.messages():
-                if kind == "event":
-                    await ingest.event(payload)
-                elif kind == "scene" and self.viz is not None:
-                    self.viz.push(r.trial_id, payload)
-                elif kind == "error":
-                    error = str(payload)
-            code = await proc.join()
-        except asyncio.CancelledError:
-            proc.kill()  # service shutdown: the job stays running for crash recovery to requeue
-            raise
-        finally:
-            canceller.cancel()
-            if proc.process.is_alive():  # the ingest failed: never leave a simulation running unwatched
-                proc.kill()
-                with contextlib.suppress(Exception):
-                    await proc.join()
+        code = await supervise(proc, r.cancel, self.settings.cancel_grace_s, handle)
         return self._final(ingest, r, error, code)
 
     def _final(
@@ -320,13 +334,13 @@ class JobRunner:
         from server.core import TrialSpec
         from server.jobs.composition import TrialSinks, run_on_session
 
-        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial_id, attempt)
+        ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial, attempt)
         session = await self.robot.open(spec)
         viz = self.viz if await self._open_view(r) else None
         sinks = TrialSinks(
             record_to=ingest.dir,
             on_event=lambda ev: ingest.event(ev.model_dump(mode="json")),
-            on_scene=(lambda up: viz.push(r.trial_id, up)) if viz is not None else None,
+            on_scene=(lambda up: viz.push(r.trial, up)) if viz is not None else None,
         )
         try:
             await run_on_session(TrialSpec(**spec), session, sinks, cancel=r.cancel)

@@ -33,10 +33,21 @@ def _run_sync(connection: Connection) -> None:
 
 
 async def run_online() -> None:
-    engine = make_engine(config.get_main_option("sqlalchemy.url"))
+    url = config.get_main_option("sqlalchemy.url")
+    if url is None:
+        raise RuntimeError("alembic's config names no sqlalchemy.url")
+    engine = make_engine(url)
     try:
         async with engine.connect() as conn:
+            if conn.dialect.name == "sqlite":
+                # SQLite's batch mode rebuilds a table by dropping it; with foreign keys enforced that drop would
+                # cascade to the rows that reference it. The pragma only takes effect outside a transaction.
+                await conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
+                await conn.commit()
             await conn.run_sync(_run_sync)
+            if conn.dialect.name == "sqlite":
+                await conn.exec_driver_sql("PRAGMA foreign_keys=ON")
+                await conn.commit()
     finally:
         await engine.dispose()
 

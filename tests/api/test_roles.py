@@ -35,6 +35,18 @@ NEEDS = {
     ("GET", "/api/batches/{batch_id}"): "viewer",
     ("GET", "/api/trials/{trial_id}/viewer"): "viewer",
     ("GET", "/api/trials/{trial_id}/scene.viser"): "viewer",
+    ("POST", "/api/label-sets"): "labeler",
+    ("GET", "/api/label-sets"): "viewer",
+    ("GET", "/api/label-sets/{set_id}"): "viewer",
+    ("GET", "/api/label-sets/{set_id}/images"): "viewer",
+    ("POST", "/api/label-sets/{set_id}/images"): "labeler",
+    ("GET", "/api/label-sets/{set_id}/next"): "labeler",
+    ("GET", "/api/label-sets/{set_id}/export"): "viewer",
+    ("POST", "/api/label-sets/{set_id}/import"): "labeler",
+    ("GET", "/api/images/{image_id}"): "viewer",
+    ("GET", "/api/images/{image_id}/image.png"): "viewer",
+    ("PUT", "/api/images/{image_id}/annotation"): "labeler",
+    ("POST", "/api/images/{image_id}/review"): "operator",
 }
 PARAMS = {
     "trial_id": "1",
@@ -44,6 +56,8 @@ PARAMS = {
     "token_id": "999",
     "user_id": "999",
     "batch_id": "1",
+    "set_id": "1",
+    "image_id": "999",
 }
 BODIES = {
     ("POST", "/api/trials"): {"tier": 0, "seed": 1},
@@ -51,6 +65,9 @@ BODIES = {
     ("POST", "/api/batches"): {"tiers": [0], "per_tier": 1},
     ("POST", "/api/tokens"): {"name": "x"},
     ("PATCH", "/api/users/{user_id}"): {},
+    ("POST", "/api/label-sets/{set_id}/images"): {"trial_id": 1, "n": 0},
+    ("POST", "/api/label-sets/{set_id}/import"): {"images": [], "annotations": []},
+    ("PUT", "/api/images/{image_id}/annotation"): {"endpoints": []},
 }
 
 
@@ -69,12 +86,16 @@ async def test_role_matrix(api: Api, role: str | None) -> None:
     c, admin = api.client, api.auth("admin")
     assert (await c.post("/api/trials", json={"tier": 0, "seed": 0}, headers=admin)).status_code == 201
     assert (await c.post("/api/batches", json={"tiers": [0], "per_tier": 1}, headers=admin)).status_code == 201
+    empty = {"name": "set", "source": {"kind": "empty"}}
+    assert (await c.post("/api/label-sets", json=empty, headers=admin)).status_code == 201
     headers = api.auth(role) if role else {}
     for (method, path), needed in sorted(NEEDS.items()):
         url = re.sub(r"\{(\w+)\}", lambda m: PARAMS[m.group(1)], path)
         body = BODIES.get((method, path))
         if (method, path) == ("POST", "/api/users"):
             body = {"username": f"new-{role}", "password": "password123"}
+        if (method, path) == ("POST", "/api/label-sets"):
+            body = {"name": f"set-{role}", "source": {"kind": "empty"}}
         r = await c.request(method, url, json=body, headers=headers)
         where = f"{method} {path} as {role}"
         if role is None:

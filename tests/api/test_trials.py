@@ -3,50 +3,8 @@ trial is written by the same ingest the runner uses)."""
 
 from __future__ import annotations
 
-from server.jobs.ingest import TrialIngest
-from server.sgtm.metrics import TrialResult
 from tests.helpers.api import Api
-
-
-def _result(tier: int, untangled: bool, modes: list[str]) -> dict:
-    return TrialResult(
-        tier=tier,
-        untangled=untangled,
-        untangled_at_end=untangled,
-        terminated=untangled,
-        termination_correct=untangled,
-        false_termination=False,
-        actions=4,
-        time_to_untangle_s=50.0 if untangled else None,
-        time_to_terminate_s=80.0 if untangled else None,
-        knots_initial=1,
-        knots_untangled=int(untangled),
-        time_to_untangle_knots_s=[50.0] if untangled else [],
-        duration_s=80.0,
-        wall_s=90.0,
-        reason="terminated" if untangled else "time_cap",
-        failure_modes=modes,
-    ).to_dict()
-
-
-async def _finish(api: Api, trial_id: int, result: dict) -> None:
-    """End a queued trial as the runner would: ingest its final event, then mark the job succeeded."""
-    from sqlalchemy import select, update
-
-    from server.db.models import Job, JobStatus, Trial
-    from server.jobs import store
-
-    svc = api.app.state.services
-    async with svc.sm() as s:  # claimed by a worker "test", as the runner would
-        job_id = await s.scalar(select(Trial.job_id).where(Trial.id == trial_id))
-        await s.execute(
-            update(Job).where(Job.id == job_id).values(status=JobStatus.RUNNING, worker_id="test", attempt=1)
-        )
-        await s.commit()
-    ing = TrialIngest(svc.sm, svc.bus, svc.settings.data_dir, trial_id, 1)
-    await ing.event({"type": "trial_started", "seq": 0, "t": 0.0, "config": {}, "cap_s": 900})
-    await ing.event({"type": "trial_finished", "seq": 1, "t": 80.0, "reason": result["reason"], "result": result})
-    assert await store.finish(svc.sm, job_id, JobStatus.SUCCEEDED, wid="test")
+from tests.helpers.trials import finish_trial, trial_result
 
 
 async def test_launch_list_filter_and_cancel_queued(api: Api) -> None:
@@ -69,7 +27,7 @@ async def test_launch_list_filter_and_cancel_queued(api: Api) -> None:
 async def test_failure_modes_auto_confirm_override_and_delete(api: Api) -> None:
     c, op, admin = api.client, api.auth("operator"), api.auth("admin")
     t = (await c.post("/api/trials", json={"tier": 1, "seed": 2}, headers=op)).json()
-    await _finish(api, t["id"], _result(1, False, ["E"]))
+    await finish_trial(api, t["id"], trial_result(1, False, ["E"]))
     recs = (await c.get(f"/api/trials/{t['id']}/failures", headers=op)).json()
     assert [(r["mode"], r["source"]) for r in recs] == [("E", "auto")]
     auto = recs[0]["id"]
@@ -113,7 +71,7 @@ async def test_batch_queues_the_protocol_and_reports_progress_and_tables(api: Ap
     assert {t["seed"] for t in trials} == set(range(100, 106))
     assert all(t["perception"] == "oracle" for t in trials)
     for t in trials[:3]:
-        await _finish(api, t["id"], _result(t["tier"], True, []))
+        await finish_trial(api, t["id"], trial_result(t["tier"], True, []))
     b = (await c.get(f"/api/batches/{b['id']}", headers=op)).json()
     assert b["progress"]["succeeded"] == 3 and b["progress"]["finished"] == 3
     assert "paper" in b["tables"]
@@ -126,7 +84,7 @@ async def test_metrics_aggregate_finished_trials_with_wilson_intervals(api: Api)
         for s in range(4)
     ]
     for i, tid in enumerate(ids):
-        await _finish(api, tid, _result(1, i < 3, [] if i < 3 else ["A"]))
+        await finish_trial(api, tid, trial_result(1, i < 3, [] if i < 3 else ["A"]))
     m = (await c.get("/api/metrics?tier=1&perception=classical", headers=op)).json()
     assert m["trials"] == 4
     col = m["tables"]["tier1_loose"]

@@ -14,6 +14,7 @@ from sqlalchemy import select
 
 from server.db.credentials import verify_password
 from server.db.engine import make_engine, make_sessionmaker
+from server.db.migrate import head
 from server.db.models import User
 
 SGTM = [sys.executable, "-m", "server.cli"]
@@ -52,7 +53,7 @@ def test_db_upgrade_and_set_password(tmp_path, request, db) -> None:
     if db == "postgresql":
         where = ["--database-url", request.getfixturevalue("pg_url")]
     res = run("db", "upgrade", *where)
-    assert res.returncode == 0 and "revision 0001" in res.stdout, res.stderr
+    assert res.returncode == 0 and f"revision {head()}" in res.stdout, res.stderr
     res = run("db", "set-password", "admin", *where)
     assert res.returncode == 2 and "no user 'admin'" in res.stderr
 

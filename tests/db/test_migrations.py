@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import sqlite3
 
 from alembic import command
 from sqlalchemy import inspect
 
 from server.db.engine import make_engine
-from server.db.migrate import alembic_config, current, downgrade, upgrade
+from server.db.migrate import alembic_config, current, downgrade, head, upgrade
 from tests.helpers.db import ONLY_SQLITE
 
 TABLES = {
@@ -24,9 +25,9 @@ TABLES = {
     "failure_records",
     "label_sets",
     "images",
-    "annotations",
     "models",
 }
+HEAD = "0002"  # the label sets' revision: this test names it so a new one is noticed
 
 
 async def _tables(url: str) -> set[str]:
@@ -40,14 +41,57 @@ async def _tables(url: str) -> set[str]:
 
 def test_upgrade_matches_models_and_round_trips(db_url: str) -> None:
     upgrade(db_url)
-    assert current(db_url) == "0001"
+    assert current(db_url) == HEAD == head()
     assert asyncio.run(_tables(db_url)) >= TABLES
     command.check(alembic_config(db_url))  # raises if the models and the migrations disagree
     downgrade(db_url, "base")
     assert current(db_url) is None
     assert not TABLES & asyncio.run(_tables(db_url))
     upgrade(db_url)
-    assert current(db_url) == "0001"
+    assert current(db_url) == HEAD
+
+
+async def _sql(url: str, *statements: str) -> list[tuple]:
+    engine = make_engine(url)
+    try:
+        async with engine.begin() as conn:
+            rows: list[tuple] = []
+            for st in statements:
+                res = await conn.exec_driver_sql(st)
+                if res.returns_rows:
+                    rows = [tuple(r) for r in res.fetchall()]
+            return rows
+    finally:
+        await engine.dispose()
+
+
+def test_0002_keeps_existing_label_sets_and_images(db_url: str) -> None:
+    """Rows written under 0001 survive the move to one document per image, as unlabelled images of a set with no source,
+    and the job table accepts label-set generation afterwards (and refuses it again after a downgrade)."""
+    upgrade(db_url, "0001")
+    asyncio.run(
+        _sql(
+            db_url,
+            "INSERT INTO label_sets (id, name, description, created_at) VALUES (1, 'old', '', CURRENT_TIMESTAMP)",
+            "INSERT INTO images (id, label_set_id, path, width, height, split, created_at)"
+            " VALUES (1, 1, 'x.png', 64, 48, 'train', CURRENT_TIMESTAMP)",
+        )
+    )
+    upgrade(db_url)
+    rows = asyncio.run(
+        _sql(
+            db_url,
+            "INSERT INTO jobs (kind, status, priority, params, attempt, max_attempts, cancel_requested, created_at)"
+            " VALUES ('label_set', 'queued', 0, '{}', 0, 1, false, CURRENT_TIMESTAMP)",
+            "SELECT s.source, i.status, i.version, i.annotation"
+            " FROM label_sets s JOIN images i ON i.label_set_id = s.id",
+        )
+    )
+    assert [(json.loads(r[0]) if isinstance(r[0], str) else r[0], *r[1:]) for r in rows] == [
+        ({}, "unlabelled", 1, None)
+    ]
+    downgrade(db_url, "0001")
+    assert asyncio.run(_sql(db_url, "SELECT count(*) FROM jobs WHERE kind = 'label_set'")) == [(0,)]
 
 
 @ONLY_SQLITE

@@ -20,12 +20,13 @@ from server.api.deps import Principal, optional_principal, services
 from server.api.schemas import MAX_INT
 from server.api.trial_views import failure_out, trial_out
 from server.core import Knot, Position, Separation, Tightness
-from server.db.models import FailureRecord, FrameRecord, Role, Trial
+from server.db.models import FailureRecord, FrameRecord, LabelSet, Role, Trial
 from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials, scored_rows
 from server.sgtm.failures import MODE_NAMES
 from server.sgtm.metrics import FAILURE_MODES
 from server.sgtm.policy import POLICIES
 from server.sgtm.protocol import tables
+from server.vision.annotation import KnotClass
 from server.vision.backends import BACKENDS
 
 DASHBOARD = Path(__file__).resolve().parents[2] / "dashboard"  # package data: a wheel ships it
@@ -238,6 +239,7 @@ async def trial_page(request: Request, me: PageUser, trial_id: int) -> Response:
         "trial": out.model_dump(mode="json"),
         "failures": [f.model_dump(mode="json") for f in failures],
         "canOperate": me.role.allows(Role.OPERATOR),
+        "canLabel": me.role.allows(Role.LABELER),
         "me": me.user.username,
     }
     return _render(
@@ -249,12 +251,42 @@ async def trial_page(request: Request, me: PageUser, trial_id: int) -> Response:
         n_frames=n_frames,
         boot=_script_json(boot),
         modes=FAILURE_MODES,
+        can_label=boot["canLabel"],
     )
 
 
 def _script_json(data: Any) -> str:
     """JSON safe inside a <script> element: no character of it can end the element or start markup."""
     return json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+@router.get("/label")
+async def label_sets_page(request: Request, me: PageUser) -> Response:
+    boot = {"canLabel": me.role.allows(Role.LABELER)}
+    return _render(request, "label_sets.html", me, boot=_script_json(boot), can_label=boot["canLabel"])
+
+
+@router.get("/label/{set_id}")
+async def label_page(request: Request, me: PageUser, set_id: int, image: int | None = None) -> Response:
+    async with services(request).sm() as s:
+        ls = await s.get(LabelSet, set_id) if 1 <= set_id <= MAX_INT else None
+    if ls is None:
+        return _render(
+            request,
+            "error.html",
+            me,
+            status_code=404,
+            title="No such label set",
+            message=f"There is no label set {set_id}.",
+        )
+    boot = {
+        "set": {"id": ls.id, "name": ls.name},
+        "image": image if image is not None and 1 <= image <= MAX_INT else None,
+        "canLabel": me.role.allows(Role.LABELER),
+        "canReview": me.role.allows(Role.OPERATOR),
+        "classes": [c.value for c in KnotClass],
+    }
+    return _render(request, "label.html", me, ls=ls, boot=_script_json(boot), can_label=boot["canLabel"])
 
 
 @router.get("/metrics")

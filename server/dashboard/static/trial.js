@@ -119,6 +119,26 @@ async function loadFrames(bust) {
   }
 }
 
+// The shown frame goes into a label set (labelers): "Add to label set".
+async function setupAddToSet() {
+  const form = document.getElementById("add-to-set");
+  if (!form) return;
+  let sets;
+  try { sets = await api("GET", "/api/label-sets"); } catch (e) { return; }
+  const sel = document.getElementById("add-set");
+  sel.innerHTML = sets.map((s) => `<option value="${s.id}">${esc(s.name)}</option>`).join("");
+  form.hidden = !sets.length;
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    if (latestN === null) return;
+    const state = document.getElementById("add-state");
+    try {
+      const img = await api("POST", `/api/label-sets/${sel.value}/images`, { trial_id: id, n: latestN });
+      state.innerHTML = `frame ${latestN} added: <a href="/label/${sel.value}?image=${img.id}">label it</a>`;
+    } catch (e) { state.textContent = e.message; }
+  });
+}
+
 // ---------------------------------------------------------------- timeline and metrics
 function renderTimeline() {
   const el = document.getElementById("timeline");
@@ -274,6 +294,7 @@ window.sgtmReconnect = () => { if (stream) { stream.close(); connect(); } };
 document.addEventListener("DOMContentLoaded", () => {
   setStatus(trial);
   loadFrames(0);
+  setupAddToSet();
   connect();
   updateViewer();
   // queued trials have no events yet, and the viewer appears when the trial starts: poll lightly until finished
