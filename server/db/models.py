@@ -272,6 +272,10 @@ class Image(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
 
+    # Every UPDATE carries "AND version = <the version read>", so of two writers that read the same version only
+    # the first commits (the other gets StaleDataError); the application bumps it when the document changes.
+    __mapper_args__ = {"version_id_col": version, "version_id_generator": False}  # noqa: RUF012
+
 
 class ModelEntry(Base):
     """The model registry: a trained network's weights file, its dataset snapshot and its evaluation."""

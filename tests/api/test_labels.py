@@ -4,6 +4,7 @@ stored, leases, review rights, and COCO / Label Studio export then import giving
 
 from __future__ import annotations
 
+import asyncio
 import json
 
 import pytest
@@ -286,3 +287,36 @@ async def test_a_bad_import_stores_nothing(api: Api, frame_png: bytes) -> None:
     assert r.status_code == 422 and "list of tasks" in r.json()["detail"]
     r = await c.get(f"/api/label-sets/{ls['id']}/export?format=yolo", headers=lab)
     assert r.status_code == 422 and "format" in r.json()["detail"]
+
+
+async def test_two_saves_of_one_version_store_one(api: Api, frame_png: bytes) -> None:
+    """However the two requests interleave, the version check and the write are one step: one wins, one gets 412."""
+    c = api.client
+    ls = await _set_from(api, await _trial_with_frames(api, frame_png, 1))
+    img = (await c.get(f"/api/label-sets/{ls['id']}/images", headers=api.auth("viewer"))).json()["items"][0]
+    url, match = f"/api/images/{img['id']}/annotation", {"If-Match": '"1"'}
+    docs = [{"endpoints": [{"x": 1, "y": 1}]}, {"endpoints": [{"x": 2, "y": 2}]}]
+    a, b = await asyncio.gather(
+        c.put(url, json=docs[0], headers={**api.auth("labeler"), **match}),
+        c.put(url, json=docs[1], headers={**api.auth("operator"), **match}),
+    )
+    assert sorted((a.status_code, b.status_code)) == [200, 412], (a.text, b.text)
+    won = a if a.status_code == 200 else b
+    now = (await c.get(f"/api/images/{img['id']}", headers=api.auth("viewer"))).json()
+    assert now["version"] == 2 and now["annotation"] == won.json()["annotation"]
+
+
+async def test_a_stale_write_under_the_orm_is_refused(api: Api, frame_png: bytes) -> None:
+    """Two sessions that read the same version: the second commit fails instead of overwriting the first."""
+    from sqlalchemy.orm.exc import StaleDataError
+
+    ls = await _set_from(api, await _trial_with_frames(api, frame_png, 1))
+    sm = api.app.state.services.sm
+    async with sm() as s1, sm() as s2:
+        q = select(Image).where(Image.label_set_id == ls["id"])
+        first, second = await s1.scalar(q), await s2.scalar(q)
+        first.annotation, first.version = {"endpoints": []}, first.version + 1
+        await s1.commit()
+        second.annotation, second.version = {"knots": []}, second.version + 1
+        with pytest.raises(StaleDataError):
+            await s2.commit()

@@ -14,6 +14,7 @@ from fastapi.responses import FileResponse, JSONResponse
 from pydantic import ValidationError
 from sqlalchemy import select
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm.exc import StaleDataError
 
 from server.api.deps import Db, IdPath, Labeler, Operator, Viewer, services
 from server.api.label_schemas import (
@@ -113,6 +114,31 @@ async def _image_out(s: AsyncSession, img: Image) -> ImageOut:
         frame_n=img.frame_n,
         image_url=f"/api/images/{img.id}/image.png",
     )
+
+
+async def _fresh_image(s: AsyncSession, image_id: int) -> Image:
+    img = await s.get(Image, image_id, populate_existing=True)
+    if img is None:
+        raise HTTPException(404, f"image {image_id} was deleted")
+    return img
+
+
+async def _stale(s: AsyncSession, img: Image, if_match: str) -> JSONResponse:
+    """412: the version the client edited is not the image's; the body holds the image as it is now."""
+    out = await _image_out(s, img)
+    body = {"detail": f"image {img.id} changed since version {if_match}: it is at version {img.version}"}
+    return JSONResponse({**body, "current": jsonable_encoder(out)}, status_code=412, headers={"ETag": _etag(img)})
+
+
+async def _commit_or_409(s: AsyncSession, what: str) -> None:
+    """Commit, or 409 when another request changed an image in between (nothing of this one is stored)."""
+    try:
+        await s.commit()
+    except StaleDataError:
+        await s.rollback()
+        raise HTTPException(
+            409, f"{what}: an image changed while this request ran; nothing was stored, try again"
+        ) from None
 
 
 def _etag(img: Image) -> str:
@@ -221,7 +247,7 @@ async def next_image(set_id: IdPath, request: Request, p: Labeler, s: Db) -> JSO
     img = await lease_next(s, set_id, p.id, utcnow(), services(request).settings.label_lease_s)
     if img is None:
         raise HTTPException(404, f"label set {set_id} has no unlabelled image that nobody else holds")
-    await s.commit()
+    await _commit_or_409(s, "next image")
     return _with_etag(await _image_out(s, img), img)
 
 
@@ -277,9 +303,7 @@ async def put_annotation(
     if if_match is None:
         raise HTTPException(428, 'If-Match: send the version you edited, as the ETag gave it ("3")')
     if if_match.strip() not in (_etag(img), str(img.version), f"W/{_etag(img)}"):
-        out = await _image_out(s, img)
-        body = {"detail": f"image {image_id} changed since version {if_match}: it is at version {img.version}"}
-        return JSONResponse({**body, "current": jsonable_encoder(out)}, status_code=412, headers={"ETag": _etag(img)})
+        return await _stale(s, img, if_match)
     now = utcnow()
     if leased_to_other(img, p.id, now):
         holder = (await _names(s, {img.leased_by})).get(img.leased_by or 0, "another labeller")
@@ -293,7 +317,11 @@ async def put_annotation(
     img.labelled_by, img.reviewed_by = p.id, None
     img.leased_by, img.lease_until = None, None
     img.version += 1
-    await s.commit()
+    try:
+        await s.commit()
+    except StaleDataError:  # another save of the same version committed first
+        await s.rollback()
+        return await _stale(s, await _fresh_image(s, image_id), if_match)
     return _with_etag(await _image_out(s, img), img)
 
 
@@ -304,7 +332,7 @@ async def review_image(image_id: IdPath, p: Operator, s: Db) -> JSONResponse:
         raise HTTPException(409, f"image {image_id} has no annotation to review")
     img.status, img.reviewed_by = ImageStatus.REVIEWED, p.id
     img.version += 1
-    await s.commit()
+    await _commit_or_409(s, f"review of image {image_id}")
     return _with_etag(await _image_out(s, img), img)
 
 
@@ -392,7 +420,7 @@ async def import_set(
                 img.suggestion, changed = sug.to_doc(), True
         if changed:
             img.version += 1
-    await s.commit()  # all or nothing: an error above stored none of it
+    await _commit_or_409(s, "import")  # all or nothing: an error above stored none of it
     return ImportOut(
         images=sum(1 for x in parsed if x.annotation or x.suggestion), annotations=n_ann, suggestions=n_sug
     )
