@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import case, func, or_, select
+from sqlalchemy import case, func, or_, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.db.models import FrameRecord, Image, ImageStatus, Job, JobStatus, LabelSet
@@ -67,23 +67,43 @@ def leased_to_other(image: Image, user_id: int, now: datetime) -> bool:
     return image.leased_by not in (None, user_id) and image.lease_until is not None and image.lease_until > now
 
 
-async def lease_next(s: AsyncSession, set_id: int, user_id: int, now: datetime, lease_s: float) -> Image | None:
-    """The next unlabelled image nobody else holds, leased to ``user_id`` for ``lease_s`` (an image this user
-    already holds comes first, so a reload resumes it). The caller commits."""
+LEASE_TRIES = 5  # candidates tried when other labellers keep taking them first
+
+
+async def lease_next(
+    s: AsyncSession, set_id: int, user_id: int, now: datetime, lease_s: float, skip: int | None = None
+) -> Image | None:
+    """Lease the next unlabelled image nobody else holds to ``user_id`` for ``lease_s``, and commit. An image
+    this user already holds comes first (a reload resumes it), unless it is ``skip``, whose lease is given back.
+    Each lease is one conditional UPDATE, so two labellers asking at once never get the same image."""
+    if skip is not None:
+        await s.execute(
+            update(Image)
+            .where(Image.id == skip, Image.label_set_id == set_id, Image.leased_by == user_id)
+            .values(leased_by=None, lease_until=None)
+            .execution_options(synchronize_session=False)
+        )
     free = or_(Image.leased_by.is_(None), Image.leased_by == user_id, Image.lease_until <= now)
-    q = (
-        select(Image)
-        .where(Image.label_set_id == set_id, Image.status == ImageStatus.UNLABELLED, free)
-        .order_by(case((Image.leased_by == user_id, 0), else_=1), Image.id)
-        .limit(1)
-    )
-    bind = s.bind
-    if bind is not None and bind.dialect.name == "postgresql":
-        q = q.with_for_update(skip_locked=True)
-    image = await s.scalar(q)
-    if image is not None:
-        image.leased_by, image.lease_until = user_id, now + timedelta(seconds=lease_s)
-    return image
+    for _ in range(LEASE_TRIES):
+        pick = select(Image.id).where(Image.label_set_id == set_id, Image.status == ImageStatus.UNLABELLED, free)
+        if skip is not None:
+            pick = pick.where(Image.id != skip)
+        pick = pick.order_by(case((Image.leased_by == user_id, 0), else_=1), Image.id).limit(1)
+        candidate = await s.scalar(pick)
+        if candidate is None:
+            await s.commit()
+            return None
+        taken = await s.scalar(
+            update(Image)
+            .where(Image.id == candidate, Image.status == ImageStatus.UNLABELLED, free)
+            .values(leased_by=user_id, lease_until=now + timedelta(seconds=lease_s))
+            .returning(Image.id)
+            .execution_options(synchronize_session=False)
+        )
+        await s.commit()
+        if taken is not None:
+            return await s.get(Image, taken, populate_existing=True)
+    return None
 
 
 async def trial_frames(s: AsyncSession, trial_ids: Sequence[int], every: int) -> list[FrameRecord]:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select
-from sqlalchemy.ext.asyncio import async_sessionmaker
+from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
 
 from server.config import Settings
 from server.db.models import Image, JobStatus, LabelSet, SuggestionSource
@@ -53,6 +53,12 @@ def _child(items: list[dict[str, Any]], out_dir: str, nice: int, conn: Connectio
         conn.close()
 
 
+async def _generated(s: AsyncSession, set_id: int) -> set[int]:
+    """The frame indices of the set's simulated frames already stored (frames added from trials aside)."""
+    rows = await s.scalars(select(Image.frame_n).where(Image.label_set_id == set_id, Image.trial_id.is_(None)))
+    return {int(n) for n in rows if n is not None}
+
+
 def set_dir(settings: Settings, set_id: int) -> Path:
     return settings.data_dir / "label_sets" / str(set_id)
 
@@ -68,7 +74,7 @@ async def run_label_set(
         if ls is None:
             return JobStatus.FAILED, f"label set {set_id} is gone"
         src = dict(ls.source)
-        done = set((await s.scalars(select(Image.frame_n).where(Image.label_set_id == set_id))).all())
+        done = await _generated(s, set_id)
     want = plan(int(src["n"]), list(src["tiers"]), int(src["seed"]))
     items = [p.describe() for p in want if p.index not in done]
     out = set_dir(settings, set_id)
@@ -87,6 +93,8 @@ async def run_label_set(
         labels_path = out / f"{payload['index']:05d}.labels.json"
         await asyncio.to_thread(labels_path.write_text, json.dumps(payload["labels"]))
         async with sm() as s, s.begin():
+            if int(payload["index"]) in await _generated(s, set_id):
+                return  # a frame an earlier attempt stored
             s.add(
                 Image(
                     label_set_id=set_id,
@@ -102,7 +110,7 @@ async def run_label_set(
     proc = ChildProcess(_child, (items, str(out), settings.worker_nice), name="sgtm-label-set")
     code = await supervise(proc, cancel, settings.cancel_grace_s, handle)
     async with sm() as s:
-        stored = len((await s.scalars(select(Image.id).where(Image.label_set_id == set_id))).all())
+        stored = len(await _generated(s, set_id))
     if stored >= len(want):
         return JobStatus.SUCCEEDED, None
     if cancel.is_set():

@@ -44,10 +44,10 @@ class EndpointLabel(_Strict):
 
     @model_validator(mode="after")
     def _inside(self, info: ValidationInfo) -> EndpointLabel:
+        self.x, self.y = _rounded(self.x), _rounded(self.y)  # checked as stored
         size = _size(info)
         if size is not None and not (0 <= self.x <= size[0] and 0 <= self.y <= size[1]):
-            raise ValueError(f"({self.x}, {self.y}) lies outside the {size[0]:g} x {size[1]:g} image")
-        self.x, self.y = _rounded(self.x), _rounded(self.y)
+            raise ValueError(f"({self.x:g}, {self.y:g}) lies outside the {size[0]:g} x {size[1]:g} image")
         return self
 
 
@@ -64,13 +64,13 @@ class KnotLabel(_Strict):
     @field_validator("box")
     @classmethod
     def _box(cls, box: tuple[float, float, float, float], info: ValidationInfo) -> tuple[float, ...]:
-        x0, y0, x1, y1 = box
+        x0, y0, x1, y1 = rounded = tuple(_rounded(v) for v in box)  # checked as stored
         if x1 <= x0 or y1 <= y0:
             raise ValueError("x1 must exceed x0 and y1 must exceed y0")
         size = _size(info)
         if size is not None and (x0 < 0 or y0 < 0 or x1 > size[0] or y1 > size[1]):
-            raise ValueError(f"{list(box)} extends outside the {size[0]:g} x {size[1]:g} image")
-        return tuple(_rounded(v) for v in box)
+            raise ValueError(f"{list(rounded)} extends outside the {size[0]:g} x {size[1]:g} image")
+        return rounded
 
     @field_validator("pull_points")
     @classmethod
@@ -81,11 +81,12 @@ class KnotLabel(_Strict):
         if pulls is None or box is None:  # no box: its own error is reported
             return pulls
         x0, y0, x1, y1 = box
-        for i, (x, y) in enumerate(pulls, start=1):
+        a, b = pulls
+        rounded = (_rounded(a[0]), _rounded(a[1])), (_rounded(b[0]), _rounded(b[1]))
+        for i, (x, y) in enumerate(rounded, start=1):
             if not (x0 <= x <= x1 and y0 <= y <= y1):
                 raise ValueError(f"pull point {i} ({x:g}, {y:g}) lies outside its box {list(box)}")
-        a, b = pulls
-        return (_rounded(a[0]), _rounded(a[1])), (_rounded(b[0]), _rounded(b[1]))
+        return rounded
 
 
 class ImageAnnotation(_Strict):
@@ -117,15 +118,19 @@ def from_sim_labels(labels: dict[str, Any], width: int, height: int) -> ImageAnn
     eps = [
         EndpointLabel(x=e["px"][0], y=e["px"][1], visible=bool(e.get("visible", True)))
         for e in labels.get("endpoints", [])
-        if e.get("in_frame", True) and 0 <= e["px"][0] <= width and 0 <= e["px"][1] <= height
+        if e.get("in_frame", True) and 0 <= _rounded(e["px"][0]) <= width and 0 <= _rounded(e["px"][1]) <= height
     ]
     knots = []
     for k in labels.get("knots", []):
-        x0, y0, x1, y1 = (_clip(k["box"][i], width if i % 2 == 0 else height) for i in range(4))
+        x0, y0, x1, y1 = (_rounded(_clip(k["box"][i], width if i % 2 == 0 else height)) for i in range(4))
         if x1 <= x0 or y1 <= y0:
-            continue
+            continue  # the knot lies outside the frame (or is a sliver of it)
         pulls = k.get("pull_points")
-        inside = pulls is not None and len(pulls) == 2 and all(x0 <= p[0] <= x1 and y0 <= p[1] <= y1 for p in pulls)
+        inside = (
+            pulls is not None
+            and len(pulls) == 2
+            and all(x0 <= _rounded(p[0]) <= x1 and y0 <= _rounded(p[1]) <= y1 for p in pulls)
+        )
         cls = k.get("class", "other")
         knots.append(
             KnotLabel(

@@ -47,6 +47,7 @@ class ImportedLabels:
     image_id: int
     annotation: ImageAnnotation | None
     suggestion: ImageAnnotation | None
+    suggestion_source: str | None = None  # sim | model, when the file says
 
 
 def _r(v: float) -> float:
@@ -126,21 +127,35 @@ def to_coco(name: str, images: list[LabelledImage], suggestions: bool = False) -
 
 def from_coco(data: Any) -> list[ImportedLabels]:
     """Documents from a COCO file; raises ValueError naming what is wrong (validation against the image size
-    is the caller's, which knows the images)."""
+    is the caller's, which knows the images). An image the file neither labels nor marks is left alone."""
     if not isinstance(data, dict) or not isinstance(data.get("images"), list):
         raise ValueError("a COCO file is an object with an 'images' list")
+    try:
+        return _from_coco(data)
+    except (TypeError, AttributeError, KeyError, IndexError) as e:
+        raise ValueError(f"not a COCO file this service reads ({type(e).__name__}: {e})") from e
+
+
+def _num(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ValueError(f"{where}: must be a number")
+    return float(v)
+
+
+def _from_coco(data: dict[str, Any]) -> list[ImportedLabels]:
     cats = {c.get("id"): c.get("name") for c in data.get("categories", []) if isinstance(c, dict)}
     per: dict[int, dict[str, Any]] = {}
     sources: dict[int, str | None] = {}
+    kinds: dict[int, str | None] = {}
     for im in data["images"]:
         iid = _int(im, "id", "images[].id")
         extra = im.get("sgtm") or {}
-        per[iid] = {
-            "endpoints": [],
-            "knots": [],
-            **{k: bool(extra.get(k, False)) for k in ("no_cable_visible", "unusable")},
-        }
-        sources[iid] = extra.get("label_source", "annotation" if "sgtm" not in im else None)
+        if not isinstance(extra, dict):
+            raise ValueError(f"images[id={iid}].sgtm: must be an object")
+        flags = {k: bool(extra.get(k, False)) for k in ("no_cable_visible", "unusable")}
+        per[iid] = {"endpoints": [], "knots": [], **flags}
+        sources[iid] = extra.get("label_source")
+        kinds[iid] = extra.get("suggestion_source")
     for n, a in enumerate(data.get("annotations", [])):
         where = f"annotations[{n}]"
         iid = _int(a, "image_id", f"{where}.image_id")
@@ -153,18 +168,22 @@ def from_coco(data: Any) -> list[ImportedLabels]:
         if name == "endpoint":
             if len(kp) < 3:
                 raise ValueError(f"{where}.keypoints: an endpoint needs [x, y, v]")
-            per[iid]["endpoints"].append({"x": kp[0], "y": kp[1], "visible": kp[2] != 1})
+            x, y, v = (_num(c, f"{where}.keypoints") for c in kp[:3])
+            if v:  # v = 0: not labelled
+                per[iid]["endpoints"].append({"x": x, "y": y, "visible": v != 1})
         elif name in KNOT_CATEGORIES:
-            bx = a.get("bbox")
-            if not isinstance(bx, list) or len(bx) != 4:
+            raw = a.get("bbox")
+            if not isinstance(raw, list) or len(raw) != 4:
                 raise ValueError(f"{where}.bbox: a knot needs [x, y, w, h]")
+            bx = [_num(c, f"{where}.bbox") for c in raw]
             knot: dict[str, Any] = {"box": [bx[0], bx[1], _r(bx[0] + bx[2]), _r(bx[1] + bx[3])], "class": name}
             if len(kp) >= 6 and kp[2] and kp[5]:
-                knot["pull_points"] = [[kp[0], kp[1]], [kp[3], kp[4]]]
+                k = [_num(c, f"{where}.keypoints") for c in kp[:6]]
+                knot["pull_points"] = [[k[0], k[1]], [k[3], k[4]]]
             per[iid]["knots"].append(knot)
         else:
             raise ValueError(f"{where}.category_id: unknown category {a.get('category_id')!r}")
-    return [_imported(iid, doc, sources[iid]) for iid, doc in per.items()]
+    return [_imported(iid, doc, sources[iid], kinds[iid]) for iid, doc in per.items()]
 
 
 # ------------------------------------------------------------------------------------------------ Label Studio
@@ -294,9 +313,10 @@ def from_labelstudio(data: Any, sizes: dict[int, tuple[int, int]]) -> list[Impor
             preds = task.get("predictions") or []
             ann = _ls_doc(anns[-1]["result"], w, h, f"{where}.annotations") if anns else None
             sug = _ls_doc(preds[-1]["result"], w, h, f"{where}.predictions") if preds else None
-        except (KeyError, TypeError, IndexError) as e:
+            kind = (task.get("meta") or {}).get("sgtm", {}).get("suggestion_source") if sug is not None else None
+        except (KeyError, TypeError, IndexError, AttributeError) as e:
             raise ValueError(f"{where}: not a Label Studio result ({type(e).__name__}: {e})") from e
-        out.append(ImportedLabels(iid, _checked(ann, w, h), _checked(sug, w, h)))
+        out.append(ImportedLabels(iid, _checked(ann, w, h), _checked(sug, w, h), kind))
     return out
 
 
@@ -312,11 +332,11 @@ def _checked(doc: dict[str, Any] | None, w: int, h: int) -> ImageAnnotation | No
     return None if doc is None else validate_annotation(doc, w, h)
 
 
-def _imported(iid: int, doc: dict[str, Any], source: str | None) -> ImportedLabels:
+def _imported(iid: int, doc: dict[str, Any], source: str | None, kind: str | None) -> ImportedLabels:
     """Unchecked documents (COCO files carry sizes the caller checks against the stored image)."""
     parsed = ImageAnnotation.model_validate(doc)
     if source == "suggestion":
-        return ImportedLabels(iid, None, parsed)
+        return ImportedLabels(iid, None, parsed, kind)
     if source == "annotation":
         return ImportedLabels(iid, parsed, None)
     return ImportedLabels(iid, None, None)

@@ -320,3 +320,75 @@ async def test_a_stale_write_under_the_orm_is_refused(api: Api, frame_png: bytes
         second.annotation, second.version = {"knots": []}, second.version + 1
         with pytest.raises(StaleDataError):
             await s2.commit()
+
+
+async def test_next_never_gives_two_labellers_one_image_and_can_pass_one_over(api: Api, frame_png: bytes) -> None:
+    c = api.client
+    ls = await _set_from(api, await _trial_with_frames(api, frame_png, 3))
+    url = f"/api/label-sets/{ls['id']}/next"
+    got = await asyncio.gather(*(c.get(url, headers=api.auth(r)) for r in ("labeler", "operator", "admin")))
+    ids = [r.json()["id"] for r in got]
+    assert all(r.status_code == 200 for r in got) and len(set(ids)) == 3, ids
+    mine = ids[0]
+    assert (await c.get(url, headers=api.auth("labeler"))).status_code == 200  # a reload resumes it
+    passed = await c.get(f"{url}?skip={mine}", headers=api.auth("labeler"))
+    assert passed.status_code == 404  # the other two are held; this one was handed back
+    again = await c.get(url, headers=api.auth("labeler"))
+    assert again.json()["id"] == mine
+
+
+async def test_review_takes_the_version_seen_and_is_idempotent(api: Api, frame_png: bytes) -> None:
+    c, op = api.client, api.auth("operator")
+    ls = await _set_from(api, await _trial_with_frames(api, frame_png, 1))
+    img = (await c.get(f"/api/label-sets/{ls['id']}/next", headers=api.auth("labeler"))).json()
+    await c.put(f"/api/images/{img['id']}/annotation", json=DOC, headers={**api.auth("labeler"), "If-Match": '"1"'})
+    stale = await c.post(f"/api/images/{img['id']}/review", headers={**op, "If-Match": '"1"'})
+    assert stale.status_code == 412 and stale.json()["current"]["version"] == 2
+    first = await c.post(f"/api/images/{img['id']}/review", headers={**op, "If-Match": '"2"'})
+    second = await c.post(f"/api/images/{img['id']}/review", headers=op)
+    assert first.json()["status"] == second.json()["status"] == "reviewed"
+    assert first.json()["version"] == second.json()["version"] == 3
+
+
+async def test_imports_leave_alone_what_they_do_not_label(api: Api, frame_png: bytes) -> None:
+    c, lab = api.client, api.auth("labeler")
+    ls = await _set_from(api, await _trial_with_frames(api, frame_png, 2), name="数据 set")
+    export = await c.get(f"/api/label-sets/{ls['id']}/export", headers=lab)
+    assert export.status_code == 200 and "filename*=UTF-8''" in export.headers["content-disposition"]
+    ids = [im["id"] for im in export.json()["images"]]
+    await c.put(f"/api/images/{ids[0]}/annotation", json=DOC, headers={**lab, "If-Match": '"1"'})
+    foreign = {  # another tool's file: no sgtm marks, one image listed without labels, a v = 0 endpoint
+        "images": [{"id": i, "width": W, "height": H, "file_name": f"{i}.png"} for i in ids],
+        "categories": [{"id": 1, "name": "endpoint"}],
+        "annotations": [{"id": 1, "image_id": ids[1], "category_id": 1, "keypoints": [5, 6, 2, 0, 0, 0]}],
+    }
+    foreign["annotations"].append({"id": 2, "image_id": ids[1], "category_id": 1, "keypoints": [0, 0, 0]})
+    r = await c.post(f"/api/label-sets/{ls['id']}/import", json=foreign, headers=lab)
+    assert r.status_code == 200 and r.json()["annotations"] == 1, r.text
+    assert (await c.get(f"/api/images/{ids[0]}", headers=lab)).json()["annotation"] == STORED  # untouched
+    second = (await c.get(f"/api/images/{ids[1]}", headers=lab)).json()["annotation"]
+    assert second["endpoints"] == [{"x": 5.0, "y": 6.0, "visible": True}]
+    bad = {**foreign, "annotations": [{"id": 1, "image_id": ids[1], "category_id": 1, "keypoints": ["5", 6, 2]}]}
+    r = await c.post(f"/api/label-sets/{ls['id']}/import", json=bad, headers=lab)
+    assert r.status_code == 422 and "keypoints: must be a number" in r.json()["detail"]
+
+
+async def test_a_set_being_generated_takes_no_frames_by_hand(api: Api, frame_png: bytes) -> None:
+    c, lab = api.client, api.auth("labeler")
+    sim = await c.post("/api/label-sets", json={"name": "sim", "source": {"kind": "sim", "n": 2}}, headers=lab)
+    assert sim.status_code == 201 and sim.json()["status"] == "generating"  # this app runs no jobs: it stays queued
+    tid = await _trial_with_frames(api, frame_png, 1)
+    r = await c.post(f"/api/label-sets/{sim.json()['id']}/images", json={"trial_id": tid, "n": 0}, headers=lab)
+    assert r.status_code == 409 and "still being generated" in r.json()["detail"]
+
+
+def test_coordinates_are_checked_as_stored() -> None:
+    from pydantic import ValidationError
+
+    from server.vision.annotation import validate_annotation
+
+    with pytest.raises(ValidationError, match="x1 must exceed x0"):  # a box that rounds to nothing
+        validate_annotation({"knots": [{"box": [10.001, 1, 10.004, 5], "class": "other"}]}, W, H)
+    doc = {"knots": [{"box": [10, 1, 20.004, 5], "class": "other", "pull_points": [[20.003, 2], [11, 2]]}]}
+    stored = validate_annotation(doc, W, H).to_doc()
+    assert validate_annotation(stored, W, H).to_doc() == stored

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 from typing import Annotated, Any
+from urllib.parse import quote
 
 from fastapi import APIRouter, Body, Header, HTTPException, Query, Request, Response
 from fastapi.encoders import jsonable_encoder
@@ -39,7 +40,7 @@ from server.db.label_queries import (
     set_status,
     trial_frames,
 )
-from server.db.models import FrameRecord, Image, ImageStatus, Job, JobKind, LabelSet, Trial, User
+from server.db.models import FrameRecord, Image, ImageStatus, Job, JobKind, LabelSet, SuggestionSource, Trial, User
 from server.vision import label_formats
 from server.vision.annotation import validate_annotation
 from server.vision.image_files import png_size
@@ -145,6 +146,10 @@ def _etag(img: Image) -> str:
     return f'"{img.version}"'
 
 
+def _matches(img: Image, if_match: str) -> bool:
+    return if_match.strip() in (_etag(img), str(img.version), f"W/{_etag(img)}")
+
+
 def _with_etag(out: ImageOut, img: Image, status_code: int = 200) -> JSONResponse:
     return JSONResponse(jsonable_encoder(out), status_code=status_code, headers={"ETag": _etag(img)})
 
@@ -242,12 +247,17 @@ async def list_images(
     summary="Lease the next unlabelled image nobody else holds",
     responses={404: {"description": "every unlabelled image is leased or none is left"}},
 )
-async def next_image(set_id: IdPath, request: Request, p: Labeler, s: Db) -> JSONResponse:
+async def next_image(
+    set_id: IdPath,
+    request: Request,
+    p: Labeler,
+    s: Db,
+    skip: Annotated[int | None, Query(ge=1, le=2**31 - 1, description="an image to pass over (its lease ends)")] = None,
+) -> JSONResponse:
     await _get_set(s, set_id)
-    img = await lease_next(s, set_id, p.id, utcnow(), services(request).settings.label_lease_s)
+    img = await lease_next(s, set_id, p.id, utcnow(), services(request).settings.label_lease_s, skip=skip)
     if img is None:
         raise HTTPException(404, f"label set {set_id} has no unlabelled image that nobody else holds")
-    await _commit_or_409(s, "next image")
     return _with_etag(await _image_out(s, img), img)
 
 
@@ -256,6 +266,8 @@ async def next_image(set_id: IdPath, request: Request, p: Labeler, s: Db) -> JSO
 )
 async def add_frame(set_id: IdPath, body: FrameRef, request: Request, p: Labeler, s: Db) -> JSONResponse:
     ls = await _get_set(s, set_id)
+    if set_status(ls.job) == "generating":
+        raise HTTPException(409, f"label set {set_id} is still being generated; add frames once it is ready")
     f = await s.scalar(select(FrameRecord).where(FrameRecord.trial_id == body.trial_id, FrameRecord.n == body.n))
     if f is None:
         raise HTTPException(404, f"trial {body.trial_id} has no frame {body.n}")
@@ -302,7 +314,7 @@ async def put_annotation(
     img = await _get_image(s, image_id)
     if if_match is None:
         raise HTTPException(428, 'If-Match: send the version you edited, as the ETag gave it ("3")')
-    if if_match.strip() not in (_etag(img), str(img.version), f"W/{_etag(img)}"):
+    if not _matches(img, if_match):
         return await _stale(s, img, if_match)
     now = utcnow()
     if leased_to_other(img, p.id, now):
@@ -326,10 +338,19 @@ async def put_annotation(
 
 
 @router.post("/images/{image_id}/review", response_model=ImageOut, summary="Mark a labelled image reviewed")
-async def review_image(image_id: IdPath, p: Operator, s: Db) -> JSONResponse:
+async def review_image(
+    image_id: IdPath,
+    p: Operator,
+    s: Db,
+    if_match: Annotated[str | None, Header(description="the version reviewed (optional; the page sends it)")] = None,
+) -> JSONResponse:
     img = await _get_image(s, image_id)
+    if if_match is not None and not _matches(img, if_match):
+        return await _stale(s, img, if_match)
     if img.annotation is None:
         raise HTTPException(409, f"image {image_id} has no annotation to review")
+    if img.status == ImageStatus.REVIEWED:
+        return _with_etag(await _image_out(s, img), img)  # already reviewed: nothing changes
     img.status, img.reviewed_by = ImageStatus.REVIEWED, p.id
     img.version += 1
     await _commit_or_409(s, f"review of image {image_id}")
@@ -346,7 +367,12 @@ async def _labelled(s: AsyncSession, set_id: int) -> list[label_formats.Labelled
             r.height,
             r.annotation,
             r.suggestion,
-            {"status": r.status.value, "trial_id": r.trial_id, "frame_n": r.frame_n},
+            {
+                "status": r.status.value,
+                "trial_id": r.trial_id,
+                "frame_n": r.frame_n,
+                "suggestion_source": r.suggestion_source.value if r.suggestion_source else None,
+            },
         )
         for r in rows
     ]
@@ -369,8 +395,10 @@ async def export_set(
         data = label_formats.to_coco(ls.name, images, suggestions)
     else:
         data = label_formats.to_labelstudio(images, suggestions)
-    name = f"{ls.name}-{format}.json".replace('"', "")
-    return JSONResponse(data, headers={"Content-Disposition": f'attachment; filename="{name}"'})
+    name = f"{ls.name}-{format}.json"
+    ascii_name = "".join(c if c.isascii() and (c.isalnum() or c in "-_.") else "_" for c in name)
+    disposition = f"attachment; filename=\"{ascii_name}\"; filename*=UTF-8''{quote(name)}"
+    return JSONResponse(data, headers={"Content-Disposition": disposition})
 
 
 @router.post("/label-sets/{set_id}/import", response_model=ImportOut, summary="Set labels from COCO or Label Studio")
@@ -418,6 +446,9 @@ async def import_set(
             n_sug += 1
             if sug.to_doc() != img.suggestion:
                 img.suggestion, changed = sug.to_doc(), True
+            kind = x.suggestion_source
+            if kind is not None and kind in set(SuggestionSource) and kind != img.suggestion_source:
+                img.suggestion_source, changed = SuggestionSource(kind), True
         if changed:
             img.version += 1
     await _commit_or_409(s, "import")  # all or nothing: an error above stored none of it

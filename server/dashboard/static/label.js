@@ -136,8 +136,15 @@ function change(fn) {
   draw();
 }
 
-function undo() { if (!S.undo.length) return; S.redo.push(clone(S.doc)); S.doc = S.undo.pop(); S.sel = null; S.dirty = true; draw(); }
-function redo() { if (!S.redo.length) return; S.undo.push(clone(S.doc)); S.doc = S.redo.pop(); S.sel = null; S.dirty = true; draw(); }
+function undo() { if (!S.undo.length) return; S.redo.push(clone(S.doc)); S.doc = S.undo.pop(); select(null); S.dirty = true; draw(); }
+function redo() { if (!S.redo.length) return; S.undo.push(clone(S.doc)); S.doc = S.redo.pop(); select(null); S.dirty = true; draw(); }
+
+// A new selection drops a half-placed pair of pull points: they belong to the box they were started in.
+function select(sel) {
+  S.sel = sel;
+  S.pending = null;
+  syncClass();
+}
 
 function setTool(t) {
   S.tool = t;
@@ -179,14 +186,14 @@ function onDown(ev) {
     const kn = S.sel && S.sel.kind === "knot" ? S.doc.knots[S.sel.i] : null;
     if (!kn) { showError(document.getElementById("label-error"), "Select a knot box first (click inside it)."); return; }
     if (!inBox(kn, q)) { showError(document.getElementById("label-error"), "A pull point must lie inside its knot box."); return; }
-    if (!S.pending) { S.pending = q; draw(); return; }
+    if (!S.pending || S.pending.knot !== S.sel.i) { S.pending = { ...q, knot: S.sel.i }; draw(); return; }
     const first = S.pending, i = S.sel.i;
     S.pending = null;
     change((d) => { d.knots[i].pull_points = [[first.x, first.y], [q.x, q.y]]; });
     return;
   }
   const h = hit(p);
-  if (h && (h.kind === "endpoint" || S.tool !== "endpoint")) { S.sel = h; syncClass(); draw(); return; }
+  if (h && (h.kind === "endpoint" || S.tool !== "endpoint")) { select(h); draw(); return; }
   change((d) => { d.endpoints.push({ x: q.x, y: q.y, visible: true }); });
   S.sel = { kind: "endpoint", i: S.doc.endpoints.length - 1 };
   draw();
@@ -213,8 +220,8 @@ function onUp(ev) {
   S.drag = null;
   const box = [Math.min(d.x0, d.x1), Math.min(d.y0, d.y1), Math.max(d.x0, d.x1), Math.max(d.y0, d.y1)];
   if ((box[2] - box[0]) * S.view.scale < 4 || (box[3] - box[1]) * S.view.scale < 4) {
-    const h = hit(toImage(ev)); // a click, not a drag: select what is under it
-    S.sel = h; syncClass(); draw();
+    select(hit(toImage(ev))); // a click, not a drag: select what is under it
+    draw();
     return;
   }
   const cls = document.getElementById("knot-class").value;
@@ -243,7 +250,7 @@ function deleteSelection() {
   if (!S.sel) return;
   const { kind, i } = S.sel;
   change((d) => { (kind === "endpoint" ? d.endpoints : d.knots).splice(i, 1); });
-  S.sel = null;
+  select(null);
   draw();
 }
 
@@ -257,7 +264,7 @@ function acceptSuggestion() {
   if (!S.image || !S.image.suggestion) { showError(document.getElementById("label-error"), "This image has no suggestion."); return; }
   const sug = clone(S.image.suggestion);
   change((d) => { Object.assign(d, emptyDoc(), sug); });
-  S.sel = null;
+  select(null);
   say("save-state", "suggestion accepted: correct it, then save");
 }
 
@@ -276,7 +283,7 @@ function show(image, etag, t0) {
   document.getElementById("conflict").hidden = true;
   say("image-status", `image ${image.id} · ${image.width} x ${image.height} · ${image.status} · version ${image.version}` +
     (image.trial_id ? ` · trial ${image.trial_id} frame ${image.frame_n}` : image.frame_n !== null ? ` · simulated frame ${image.frame_n}` : "") +
-    (image.suggestion ? ` · suggestion from ${image.suggestion_source === "sim" ? "the simulator" : "the model"}` : ""));
+    (image.suggestion ? ` · suggestion from ${{ sim: "the simulator", model: "the model" }[image.suggestion_source] || "an import"}` : ""));
   say("save-state", image.labelled_by ? `labelled by ${image.labelled_by}` : "");
   const rev = document.getElementById("review");
   rev.hidden = !(B.canReview && image.annotation && image.status !== "reviewed");
@@ -284,6 +291,7 @@ function show(image, etag, t0) {
   fit();
   const pic = new Image();
   pic.onload = () => {
+    if (S.image !== image) return; // a later image was opened before this one arrived
     S.pic = pic; draw(); window.sgtmLabelReady = image.id;
     if (t0 !== undefined) window.sgtmTimings.push(["open", performance.now() - t0]);
   };
@@ -292,7 +300,7 @@ function show(image, etag, t0) {
   draw();
 }
 
-async function loadNext() {
+async function loadNext(skip) {
   if (!B.canLabel) {
     const page = await api("GET", `/api/label-sets/${B.set.id}/images?limit=1`);
     if (!page.items.length) { say("image-status", "This set has no images yet."); return; }
@@ -302,7 +310,7 @@ async function loadNext() {
   }
   try {
     const t0 = performance.now();
-    const { image, etag } = await fetchImage(`/api/label-sets/${B.set.id}/next`);
+    const { image, etag } = await fetchImage(`/api/label-sets/${B.set.id}/next` + (skip ? `?skip=${skip}` : ""));
     show(image, etag, t0);
   } catch (e) {
     if (e.status === 404) { say("image-status", "Every image of this set is labelled (or held by another labeller)."); S.image = null; draw(); return; }
@@ -352,10 +360,13 @@ async function refreshProgress() {
 }
 
 async function next() {
-  if (S.dirty || (S.image && !S.image.annotation && B.canLabel && (S.doc.endpoints.length || S.doc.knots.length))) {
+  const current = S.image ? S.image.id : null;
+  if (S.dirty) {
     if (!(await save())) return;
+    await loadNext();
+  } else {
+    await loadNext(current); // nothing to save: pass this image over (its lease ends) instead of reopening it
   }
-  await loadNext();
 }
 
 // ------------------------------------------------------------------ wiring
@@ -388,18 +399,20 @@ document.addEventListener("DOMContentLoaded", async () => {
   const cls = document.getElementById("knot-class");
   if (cls) cls.addEventListener("change", () => {
     if (S.sel && S.sel.kind === "knot") { const i = S.sel.i; change((d) => { d.knots[i].class = cls.value; }); }
+    cls.blur(); canvas.focus(); // the shortcuts belong to the canvas again, not to the select's type-ahead
   });
   ["flag-no-cable", "flag-unusable"].forEach((id) => document.getElementById(id).addEventListener("change", (e) => {
     const key = id === "flag-no-cable" ? "no_cable_visible" : "unusable";
     const v = e.target.checked;
     change((d) => { d[key] = v; });
+    e.target.blur(); canvas.focus(); // Space pans again instead of toggling the box
   }));
   document.getElementById("items").addEventListener("click", (e) => {
     const li = e.target.closest("li[data-kind]");
-    if (li) { S.sel = { kind: li.dataset.kind, i: Number(li.dataset.i) }; syncClass(); draw(); }
+    if (li) { select({ kind: li.dataset.kind, i: Number(li.dataset.i) }); draw(); }
   });
   document.addEventListener("keydown", (e) => {
-    if (e.target.closest("input, select, textarea")) return;
+    if (e.target.closest("input[type=text], input[type=number], input:not([type]), textarea")) return;
     if (e.key === " ") { S.space = true; e.preventDefault(); return; }
     if (!B.canLabel) return;
     const key = e.key.toLowerCase();
