@@ -139,3 +139,43 @@ def test_a_suggestion_is_accepted_and_saved_and_a_viewer_only_looks(
     page.keyboard.press("s")  # no shortcut acts for a viewer
     page.wait_for_timeout(500)
     assert admin.get(f"/api/images/{image_id}").json()["version"] == saved["version"]
+
+
+def test_undo_redo_delete_and_a_conflict_resolved_by_reloading(
+    server: LiveServer, page: Page, admin: httpx.Client
+) -> None:
+    r = admin.post(
+        "/api/label-sets", json={"name": "edits", "source": {"kind": "sim", "n": 1, "tiers": [0], "seed": 9}}
+    )
+    set_id = r.json()["id"]
+    _ready(admin, set_id)
+    sign_in(page, server.url, "ed", _user(admin, "ed", "labeler"))
+    page.goto(f"{server.url}/label/{set_id}")
+    image_id = _open(page)
+    items = page.locator("#items li[data-kind]")
+    page.keyboard.press("e")
+    _click(page, 50, 50)
+    _click(page, 150, 150)
+    expect(items).to_have_count(2)
+    page.keyboard.press("Control+z")
+    expect(items).to_have_count(1)
+    page.keyboard.press("Control+Shift+z")
+    expect(items).to_have_count(2)
+    _click(page, 50, 50)  # on the first end: selects it
+    page.keyboard.press("Delete")
+    expect(items).to_have_count(1)
+    expect(items.first).to_contain_text(re.compile(r"\((149|150|151), (149|150|151)\)"))  # the second end stays
+    page.keyboard.press("s")
+    expect(page.locator("#save-state")).to_contain_text("saved · version 2")
+
+    theirs = {"endpoints": [{"x": 300, "y": 300}, {"x": 310, "y": 310}, {"x": 320, "y": 320}]}
+    assert admin.put(f"/api/images/{image_id}/annotation", json=theirs, headers={"If-Match": '"2"'}).status_code == 200
+    _click(page, 400, 400)
+    page.keyboard.press("s")
+    conflict = page.get_by_role("alertdialog", name="Save conflict")
+    expect(conflict).to_be_visible()
+    expect(conflict).to_contain_text("version 3, saved by admin: 3 endpoints")
+    conflict.get_by_role("button", name="Reload theirs").click()
+    expect(conflict).to_be_hidden()
+    expect(items).to_have_count(3)
+    assert admin.get(f"/api/images/{image_id}").json()["annotation"]["endpoints"][0]["x"] == 300.0
