@@ -44,3 +44,46 @@ async def test_a_sim_set_is_generated_with_ground_truth_suggestions(tmp_path, db
         assert [len(im["suggestion"]["knots"]) for im in images[:2]] == [1, 1]
         assert all(len(im["suggestion"]["endpoints"]) == 2 for im in images[:2])
         assert images[0]["suggestion"]["knots"][0]["class"] in ("overhand", "figure8")
+
+
+@ONLY_SQLITE
+async def test_a_stopped_generation_resumes_without_rendering_a_frame_twice(tmp_path, db_url) -> None:
+    """The first run is stopped after its first frame (as a crash or a cancel would stop it); the second renders
+    only the rest, and the set holds frames 0..n-1 once each."""
+    from sqlalchemy import select
+
+    from server.config import Settings
+    from server.db.engine import make_engine, make_sessionmaker
+    from server.db.migrate import upgrade_async
+    from server.db.models import Image, JobStatus, LabelSet
+    from server.jobs.label_set_job import run_label_set
+
+    await upgrade_async(db_url)
+    engine = make_engine(db_url)
+    sm = make_sessionmaker(engine)
+    settings = Settings(data_dir=tmp_path / "data", database_url=db_url, cancel_grace_s=0.1)  # killed mid-frame
+    try:
+        async with sm() as s:
+            s.add(LabelSet(name="resume", source={"kind": "sim", "n": 2, "tiers": [0], "seed": 11}))
+            await s.commit()
+
+        async def frames() -> list[int]:
+            async with sm() as s:
+                return sorted((await s.scalars(select(Image.frame_n).where(Image.label_set_id == 1))).all())
+
+        stop = asyncio.Event()
+
+        async def stop_after_first() -> None:
+            while not await frames():
+                await asyncio.sleep(0.2)
+            stop.set()
+
+        watcher = asyncio.create_task(stop_after_first())
+        status, _ = await run_label_set(sm, settings, 1, stop)
+        await watcher
+        assert status == JobStatus.CANCELLED and await frames() == [0]
+        status, error = await run_label_set(sm, settings, 1, asyncio.Event())
+        assert status == JobStatus.SUCCEEDED, error
+        assert await frames() == [0, 1]
+    finally:
+        await engine.dispose()

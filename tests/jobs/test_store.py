@@ -173,3 +173,31 @@ def test_heartbeat_must_be_well_inside_the_staleness_limit() -> None:
 
     with pytest.raises(ValidationError, match="heartbeat_s"):
         Settings(heartbeat_s=20, stale_after_s=30)
+
+
+def test_a_label_sets_generation_is_requeued_under_either_policy(db_url: str) -> None:
+    """Generation resumes where it stopped (it skips stored frames), so a dead worker's job is queued again even
+    where simulated trials are interrupted; once its attempts are spent it is interrupted."""
+
+    async def go() -> list[JobStatus]:
+        engine, sm = await _setup(db_url)
+        try:
+            async with sm() as s:
+                for attempt in (1, 2):
+                    s.add(
+                        Job(
+                            kind=JobKind.LABEL_SET,
+                            status=JobStatus.RUNNING,
+                            attempt=attempt,
+                            worker_id=DEAD_LOCAL,
+                            heartbeat_at=utcnow(),
+                        )
+                    )
+                await s.commit()
+            await store.recover(sm, stale_after_s=30, sim_policy="interrupt", sim_max_attempts=2)
+            async with sm() as s:
+                return [j.status for j in (await s.scalars(select(Job).order_by(Job.id))).all()]
+        finally:
+            await engine.dispose()
+
+    assert asyncio.run(go()) == [JobStatus.QUEUED, JobStatus.INTERRUPTED]
