@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -61,30 +60,6 @@ def drop_torn_tail(path: Path) -> bool:
     except ValueError:
         path.write_bytes(data[:cut])
         return True
-
-
-def code_version() -> str | None:
-    """The commit of the checkout running the benchmark (with ``+dirty`` for uncommitted changes), so a logged
-    trial names the code that produced it; None outside a git checkout."""
-    repo = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(repo), "rev-parse", "--short=12", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "") if head else None
 
 
 def append(path: Path, row: dict) -> None:

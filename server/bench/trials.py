@@ -9,6 +9,7 @@ from pathlib import Path
 
 from server.bench import trial_log
 from server.core import Tightness, TrialSpec
+from server.core.provenance import code_version
 from server.jobs.composition import run_sim_trial_sync
 from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
@@ -22,7 +23,7 @@ def run(
     rows: list[dict] = []
     if not specs:
         return rows
-    code = trial_log.code_version()
+    code = code_version()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_sim_trial_sync, s) for s in specs]
         for f in as_completed(futures):

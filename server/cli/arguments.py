@@ -1,9 +1,12 @@
-"""Arguments more than one command takes: the scene a (tier, seed) stands for, with its overrides."""
+"""Arguments more than one command takes: the scene a (tier, seed) stands for, with its overrides; where the
+service's database and data directory are."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+from server.cli.output import CliError
 from server.core import TIERS, Knot, Position, Separation, Tightness
 
 
@@ -15,3 +18,48 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tightness", choices=[str(t) for t in Tightness])
     p.add_argument("--position", choices=[str(p) for p in Position], help="tier 1: where the knot lies")
     p.add_argument("--separation", choices=[str(s) for s in Separation], help="tier 2: cable between the knots")
+
+
+def add_db_arguments(p: argparse.ArgumentParser) -> None:
+    """The flags that find the service's database and data directory."""
+    p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
+    p.add_argument(
+        "--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the data directory)"
+    )
+
+
+def service_settings(args: argparse.Namespace):
+    """The service's settings from the flags of ``add_db_arguments`` (and ``sgtm serve``'s), checked: a bad value
+    is a CliError naming its flag."""
+    from pydantic import ValidationError
+
+    from server.config import Settings
+    from server.db.engine import normalise_url
+
+    over = {
+        k: v
+        for k, v in {
+            "host": getattr(args, "host", None),
+            "port": getattr(args, "port", None),
+            "data_dir": args.data_dir,
+            "database_url": args.database_url,
+            "backend": getattr(args, "backend", None),
+            "workers": getattr(args, "workers", None),
+        }.items()
+        if v is not None
+    }
+    try:
+        settings = Settings(**over)
+    except ValidationError as e:
+        raise CliError(
+            "; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}" for err in e.errors())
+        ) from None
+    try:
+        normalise_url(settings.db_url)
+    except Exception as e:
+        raise CliError(f"--database-url: {e}") from None
+    try:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CliError(f"--data-dir {settings.data_dir}: {e.strerror}") from None
+    return settings

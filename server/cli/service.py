@@ -10,44 +10,9 @@ import json
 import os
 import socket
 import sys
-from pathlib import Path
 
+from server.cli.arguments import add_db_arguments, service_settings
 from server.cli.output import CliError
-
-
-def _settings(args: argparse.Namespace):
-    from pydantic import ValidationError
-
-    from server.config import Settings
-    from server.db.engine import normalise_url
-
-    over = {
-        k: v
-        for k, v in {
-            "host": getattr(args, "host", None),
-            "port": getattr(args, "port", None),
-            "data_dir": args.data_dir,
-            "database_url": args.database_url,
-            "backend": getattr(args, "backend", None),
-            "workers": getattr(args, "workers", None),
-        }.items()
-        if v is not None
-    }
-    try:
-        settings = Settings(**over)
-    except ValidationError as e:
-        raise CliError(
-            "; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}" for err in e.errors())
-        ) from None
-    try:
-        normalise_url(settings.db_url)
-    except Exception as e:
-        raise CliError(f"--database-url: {e}") from None
-    try:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CliError(f"--data-dir {settings.data_dir}: {e.strerror}") from None
-    return settings
 
 
 def _check_port(host: str, port: int) -> None:
@@ -65,7 +30,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from server.app import create_app
 
-    settings = _settings(args)
+    settings = service_settings(args)
     _check_port(settings.host, settings.port)
     if settings.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
@@ -89,7 +54,7 @@ def _serve(args: argparse.Namespace) -> int:
 def _db_upgrade(args: argparse.Namespace) -> int:
     from server.db.migrate import current, upgrade
 
-    settings = _settings(args)
+    settings = service_settings(args)
     try:
         upgrade(settings.db_url, args.revision)
         print(f"sgtm: database at revision {current(settings.db_url)}")
@@ -101,7 +66,7 @@ def _db_upgrade(args: argparse.Namespace) -> int:
 def _set_password(args: argparse.Namespace) -> int:
     from server.db.credentials import random_password
 
-    settings = _settings(args)
+    settings = service_settings(args)
     pw = args.password or os.environ.get("SGTM_NEW_PASSWORD") or random_password()
     if len(pw) < 8:
         raise CliError("--password: at least 8 characters")
@@ -172,18 +137,11 @@ def _bench_labels(args: argparse.Namespace) -> int:
     return 0
 
 
-def _db_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data-dir", type=Path, help="SQLite database, trial records and checkpoints (default ./data)")
-    p.add_argument(
-        "--database-url", help="postgresql://user@host/db for PostgreSQL (default: SQLite in the data directory)"
-    )
-
-
 def register(sub, bench) -> None:
     sv = sub.add_parser("serve", help="run the web service (API, job runner) under uvicorn")
     sv.add_argument("--host", help="bind address (default 127.0.0.1)")
     sv.add_argument("--port", type=int, help="default 8000")
-    _db_args(sv)
+    add_db_arguments(sv)
     sv.add_argument("--backend", choices=("sim", "robot"), help="default sim; robot: a YuMi + PhoXi is attached")
     sv.add_argument("--workers", type=int, help="simulated trials in parallel (default 2)")
     sv.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
@@ -191,13 +149,13 @@ def register(sub, bench) -> None:
 
     db = sub.add_parser("db", help="database commands").add_subparsers(dest="db_command", required=True)
     up = db.add_parser("upgrade", help="apply the Alembic migrations")
-    _db_args(up)
+    add_db_arguments(up)
     up.add_argument("--revision", default="head")
     up.set_defaults(func=_db_upgrade)
     pw = db.add_parser("set-password", help="set a user's password (random and printed unless --password)")
     pw.add_argument("username")
     pw.add_argument("--password")
-    _db_args(pw)
+    add_db_arguments(pw)
     pw.set_defaults(func=_set_password)
 
     ba = bench.add_parser("api", help="GET /api/trials latency under concurrent clients while sim trials run")
