@@ -12,6 +12,7 @@ import numpy as np
 
 from server.cli.arguments import add_scene_arguments
 from server.cli.output import CliError, print_figures, stderr_progress
+from server.core import TIERS
 
 
 def _scene(args: argparse.Namespace) -> int:
@@ -178,6 +179,35 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _frames(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from server.jobs import frame_dataset
+
+    bar = tqdm(desc="scenes", unit="scene", file=sys.stderr)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    try:
+        summary = frame_dataset.write(
+            args.out, args.n, args.tiers, args.seed, args.renders, args.workers, progress=progress
+        )
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    finally:
+        bar.close()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{summary['images']} images of {summary['scenes']} scenes in {summary['coco']}")
+        for f in summary["failed"]:
+            print(f"skipped: {f}")
+    return 0
+
+
 def register(sub, bench) -> None:
     """The subcommands of this domain, under ``sgtm`` (``sub``) and ``sgtm bench`` (``bench``)."""
     sim = sub.add_parser("sim", help="simulator commands").add_subparsers(dest="sim_command", required=True)
@@ -207,6 +237,17 @@ def register(sub, bench) -> None:
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=_bench_sim)
 
+    fr = sim.add_parser("frames", help="simulated training frames with ground truth, as a COCO dataset")
+    fr.add_argument("--n", type=int, required=True, help="scenes (every third a physical-tracing view)")
+    fr.add_argument("--tiers", type=int, nargs="+", default=[0, 1, 2], choices=TIERS)
+    fr.add_argument("--seed", type=int, default=0)
+    fr.add_argument(
+        "--renders", type=int, default=3, help="renderings of each scene, domain-randomised after the first"
+    )
+    fr.add_argument("--workers", type=int, default=2)
+    fr.add_argument("--out", type=Path, required=True, help="folder; frames already there are kept")
+    fr.add_argument("--json", action="store_true")
+    fr.set_defaults(func=_frames)
     demo = sub.add_parser("demo", help="build a tier-1 start state and write it to a folder")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--out")

@@ -4,13 +4,13 @@ images of the cable on the table and in the grippers."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 
 from server.sim import labels, tiers, topology, tracing_views
-from server.sim.render import Renderer
+from server.sim.render import Renderer, SensorConfig
 
 
 @dataclass(frozen=True)
@@ -49,23 +49,55 @@ def plan(n: int, tier_choice: list[int], seed: int, cfg: LabelFrameConfig | None
     return out
 
 
+def _world(item: FramePlan, cfg: LabelFrameConfig):
+    if item.view is not None:
+        return tracing_views.build(item.view, item.seed).world
+    assert item.tier is not None
+    err: Exception | None = None
+    for k in range(cfg.seed_retries):
+        try:
+            return tiers.generate(item.tier, item.seed + 100_003 * k).world
+        except tiers.StartStateError as e:
+            err = e
+    raise RuntimeError(f"frame {item.index}: no tier-{item.tier} start state near seed {item.seed}: {err}")
+
+
 def render(item: FramePlan, renderer: Renderer, cfg: LabelFrameConfig | None = None) -> tuple[np.ndarray, dict]:
     """The frame's gray image and its ``labels.json`` ground truth."""
+    return render_views(item, [renderer], cfg)[0]
+
+
+def render_views(
+    item: FramePlan, renderers: list[Renderer], cfg: LabelFrameConfig | None = None
+) -> list[tuple[np.ndarray, dict]]:
+    """The frame's scene built once (the physics) and seen by each renderer: gray images with their ground truth."""
     cfg = cfg or LabelFrameConfig()
-    if item.view is not None:
-        world = tracing_views.build(item.view, item.seed).world
-    else:
-        assert item.tier is not None
-        err: Exception | None = None
-        for k in range(cfg.seed_retries):
-            try:
-                world = tiers.generate(item.tier, item.seed + 100_003 * k).world
-                break
-            except tiers.StartStateError as e:
-                err = e
-        else:
-            raise RuntimeError(f"frame {item.index}: no tier-{item.tier} start state near seed {item.seed}: {err}")
+    world = _world(item, cfg)
     points = world.cable_points()
-    capture = renderer.render_world(world)
-    truth = labels.scene_labels(points, topology.analyze(points), capture, world.cfg.cable)
-    return capture.gray, truth
+    topo = topology.analyze(points)
+    out = []
+    for renderer in renderers:
+        capture = renderer.render_world(world)
+        out.append((capture.gray, labels.scene_labels(points, topo, capture, world.cfg.cable)))
+    return out
+
+
+@dataclass(frozen=True)
+class DomainRandomisation:
+    """Ranges the sensor model's look is drawn from, per rendering (ours): the room's light and the projector's,
+    the cable's and the table's brightness, and the sensor's noise, so a network trained on simulated frames has
+    seen more than one camera and one table. The ranges keep the paper's light cable on a dark table: the cable
+    reads at least ~130 and the table at most ~40 gray levels, either side of segmentation's threshold."""
+
+    cable_albedo: tuple[float, float] = (0.65, 0.95)
+    connector_albedo: tuple[float, float] = (0.55, 0.9)
+    table_albedo: tuple[float, float] = (0.02, 0.12)
+    ambient: tuple[float, float] = (0.5, 0.75)
+    diffuse: tuple[float, float] = (0.3, 0.5)
+    intensity_noise: tuple[float, float] = (1.5, 6.0)
+    depth_noise_m: tuple[float, float] = (0.0003, 0.001)
+
+    def sensor(self, rng: np.random.Generator, base: SensorConfig | None = None) -> SensorConfig:
+        """One draw: the base sensor with each randomised field uniform in its range."""
+        draws: dict[str, Any] = {f.name: float(rng.uniform(*getattr(self, f.name))) for f in fields(self)}
+        return replace(base or SensorConfig(), **draws, seed=int(rng.integers(2**31)))

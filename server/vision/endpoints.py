@@ -32,7 +32,7 @@ class EndpointConfig:
     max_height_m: float = 0.7  # ends above this are not on or above the table
 
 
-def _end_point(frame: Frame, mask: np.ndarray, v: int, u: int, r: int) -> np.ndarray | None:
+def cable_point(frame: Frame, mask: np.ndarray, v: int, u: int, r: int) -> np.ndarray | None:
     """3-D point of the cable at an end pixel: median over the valid cable pixels around it (None if none)."""
     h, w = frame.shape
     win = (slice(max(0, v - r), min(h, v + r + 1)), slice(max(0, u - r), min(w, u + r + 1)))
@@ -75,12 +75,12 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: EndpointConfig
         k = min(len(path) - 1, cfg.direction_px)
         d = (path[0] - path[k]).astype(np.float64)
         d /= np.linalg.norm(d) + 1e-12  # (dv, du) pointing out of the cable
-        p = _end_point(frame, mask, int(v), int(u), cfg.depth_window_px)
+        p = cable_point(frame, mask, int(v), int(u), cfg.depth_window_px)
         if p is None:
             # No depth at the end itself (a projector shadow, a grazing plug): take the nearest cable depth back
             # along the skeleton.
             for a, b in path[: cfg.depth_search_px]:
-                p = _end_point(frame, mask, int(a), int(b), 1)
+                p = cable_point(frame, mask, int(a), int(b), 1)
                 if p is not None:
                     break
         if p is not None and p[2] > cfg.max_height_m:

@@ -184,3 +184,25 @@ def _pull_points(branch_px: np.ndarray, centres: np.ndarray, cfg: KnotConfig):
     a, b = np.unravel_index(int(np.argmax(dd)), dd.shape)
     pa, pb = sorted([tuple(cand[a]), tuple(cand[b])])
     return (float(pa[0]), float(pa[1])), (float(pb[0]), float(pb[1]))
+
+
+def pull_points_in_box(
+    frame: Frame,
+    mask: np.ndarray,
+    skel: np.ndarray,
+    box: tuple[float, float, float, float],
+    cfg: KnotConfig = KnotConfig(),
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The analytic pull points of a knot box found by another detector: the skeleton inside the box, clear of
+    the crossings there, its two pixels farthest apart (the box's centre ± 5 px when it holds no cable)."""
+    u0, v0, u1, v1 = box
+    vs, us = np.nonzero(skel)
+    inside = (us >= u0) & (us <= u1) & (vs >= v0) & (vs <= v1)
+    pix = np.stack([us[inside], vs[inside]], axis=1).astype(np.float64)
+    xs = [c.px for c in crossings(frame, mask, skel, cfg) if u0 <= c.px[0] <= u1 and v0 <= c.px[1] <= v1]
+    centres = np.array(xs) if xs else np.array([[(u0 + u1) / 2, (v0 + v1) / 2]])
+    pulls = _pull_points(pix, centres, cfg)
+    if pulls is None:
+        c = ((u0 + u1) / 2, (v0 + v1) / 2)
+        return (c[0] - 5, c[1]), (c[0] + 5, c[1])
+    return pulls

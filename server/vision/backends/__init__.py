@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from server.vision.backends.base import PerceptionBackend, PerceptionConfig
 from server.vision.backends.classical import ClassicalPerception
+from server.vision.backends.learned import LearnedConfig, LearnedPerception
 from server.vision.backends.oracle import OracleConfig, OraclePerception
 
 BACKENDS: dict[str, type[PerceptionBackend]] = {
     ClassicalPerception.name: ClassicalPerception,
     OraclePerception.name: OraclePerception,
+    LearnedPerception.name: LearnedPerception,
 }
 
 
@@ -27,6 +29,8 @@ def make(name: str, **kwargs) -> PerceptionBackend:
 __all__ = [
     "BACKENDS",
     "ClassicalPerception",
+    "LearnedConfig",
+    "LearnedPerception",
     "OracleConfig",
     "OraclePerception",
     "PerceptionBackend",
