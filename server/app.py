@@ -15,7 +15,7 @@ from sqlalchemy import func, select
 
 from server.api import errors
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
-from server.api.routes import auth, batches, frames, health, labels, metrics, pages, trials, users, viewer
+from server.api.routes import auth, batches, frames, health, labels, metrics, models, pages, trials, users, viewer
 from server.api.state import Services
 from server.api.throttle import LoginThrottle
 from server.config import Settings
@@ -51,6 +51,21 @@ async def ensure_admin(sm, password: str | None, announce=print) -> str | None:
     return None
 
 
+async def _import_shipped_models(sm, settings: Settings, announce=print) -> None:
+    """The models that ship with the package enter the registry on first start (each activated where its role
+    has no active model yet). A broken shipped file is reported, and the service starts without it."""
+    from server.jobs.model_registry import import_shipped
+    from server.vision.learned.model_file import ModelFileError
+
+    try:
+        added = await import_shipped(sm, settings.data_dir)
+    except (ModelFileError, OSError, ImportError) as e:
+        log.warning("shipped models not imported: %s", e)
+        return
+    for m in added:
+        announce(f"sgtm: imported the shipped {m.role} model {m.name!r} (id {m.id}{', active' if m.active else ''})")
+
+
 def create_app(settings: Settings | None = None, *, robot: RobotBackend | None = None, announce=print) -> FastAPI:
     settings = settings or Settings()
 
@@ -63,6 +78,8 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         commits = CommitCounter()
         sm = make_sessionmaker(engine, on_commit=commits.bump)
         await ensure_admin(sm, settings.admin_password, announce)
+        if settings.shipped_models:
+            await _import_shipped_models(sm, settings, announce)
         bus = EventBus()
         viz = VizHub() if settings.viewer and settings.run_jobs else None
         runner = JobRunner(sm, settings, bus, robot, viz) if settings.run_jobs else None
@@ -109,6 +126,7 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         metrics.router,
         batches.router,
         labels.router,
+        models.router,
         viewer.router,
         health.router,
     ):

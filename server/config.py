@@ -30,6 +30,8 @@ class Settings(BaseSettings):
     run_jobs: bool = True  # False: a web-only process; its jobs wait for a service process that runs jobs
     viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
     label_lease_s: float = Field(600.0, gt=0)  # an image opened for labelling is held for its labeller this long
+    # the models that ship in the package enter the registry on first start (each active where its role has none)
+    shipped_models: bool = True
 
     # Accounts and HTTP
     admin_password: str | None = None  # SGTM_ADMIN_PASSWORD; otherwise random, printed once on first start

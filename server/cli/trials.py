@@ -36,6 +36,25 @@ def _trial_spec(args: argparse.Namespace):
     )
 
 
+def _model_args(given: list[str] | None) -> dict[str, dict] | None:
+    """``--model ROLE=FILE`` flags as the learned backend's models (the shipped ones fill the other roles)."""
+    if not given:
+        return None
+    from server.vision.learned.config import Role
+    from server.vision.learned.shipped import shipped
+
+    refs = {r.value: ref.to_dict() for r, ref in shipped().items()}
+    roles = [r.value for r in Role]
+    for g in given:
+        role, sep, path = g.partition("=")
+        if not sep or role not in roles or not path:
+            raise CliError(f"--model {g!r}: expected ROLE=FILE with ROLE one of {', '.join(roles)}")
+        if not Path(path).is_file():
+            raise CliError(f"--model {g!r}: no such file {path}")
+        refs[role] = {"role": role, "path": path, "sha256": None, "label": f"file:{path}"}
+    return refs
+
+
 def _trial(args: argparse.Namespace) -> int:
     import asyncio
 
@@ -63,8 +82,9 @@ def _trial(args: argparse.Namespace) -> int:
         bar.refresh()
 
     out = Path(args.out) if args.out else None
+    models = _model_args(args.model)
     try:
-        run = asyncio.run(run_sim_trial(spec, TrialSinks(record_to=out, on_event=on_event)))
+        run = asyncio.run(run_sim_trial(spec, TrialSinks(record_to=out, on_event=on_event), models=models))
     except (ValueError, StartStateError) as e:
         raise CliError(str(e)) from e
     finally:
@@ -224,7 +244,13 @@ def register(sub, bench) -> None:
     tr = sub.add_parser("trial", help="run one SGTM trial on the simulator")
     add_scene_arguments(tr)
     tr.add_argument("--policy", default="sgtm1")
-    tr.add_argument("--perception", default="classical", help="classical | oracle")
+    tr.add_argument("--perception", default="classical", help="classical | oracle | learned")
+    tr.add_argument(
+        "--model",
+        action="append",
+        metavar="ROLE=FILE",
+        help="learned perception: a model file for endpoints, knots or pullpoints (default: the shipped models)",
+    )
     tr.add_argument("--time-cap", type=float, help="override the paper's cap for the tier (s of trial time)")
     tr.add_argument("--out", help="folder for events.jsonl and the frames")
     tr.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -7,7 +7,7 @@ import enum
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint
+from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, Index, Integer, String, Text, UniqueConstraint, text
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from server.db.base import Base, UTCDateTime, utcnow
@@ -44,6 +44,7 @@ class JobKind(enum.StrEnum):
     SIM_TRIAL = "sim_trial"
     ROBOT_TRIAL = "robot_trial"
     LABEL_SET = "label_set"  # simulated frames generated into a label set
+    TRAIN = "train"  # a training run of a perception network
 
 
 class JobStatus(enum.StrEnum):
@@ -277,18 +278,59 @@ class Image(Base):
     __mapper_args__ = {"version_id_col": version, "version_id_generator": False}  # noqa: RUF012
 
 
+class ModelSource(enum.StrEnum):
+    TRAINED = "trained"  # by a training run of this service
+    SHIPPED = "shipped"  # with the package (``models/``), imported on first start
+    IMPORTED = "imported"  # a file a person brought (``sgtm models import``)
+
+
 class ModelEntry(Base):
-    """The model registry: a trained network's weights file, its dataset snapshot and its evaluation."""
+    """The model registry: one trained network (its file under the data directory, checked by sha256), what it
+    was trained on and how it validated. At most one model per role is active; the learned backend uses it."""
 
     __tablename__ = "models"
-    __table_args__ = (UniqueConstraint("name", "version", name="uq_models_name_version"),)
+    __table_args__ = (
+        UniqueConstraint("sha256", name="uq_models_sha256"),
+        Index(
+            "uq_models_active_role",
+            "role",
+            unique=True,
+            sqlite_where=text("active"),
+            postgresql_where=text("active"),
+        ),
+    )
     id: Mapped[int] = mapped_column(primary_key=True)
-    name: Mapped[str] = mapped_column(String(64))
-    task: Mapped[str] = mapped_column(String(32))  # endpoint | knot | pull_point
-    version: Mapped[str] = mapped_column(String(64))
-    path: Mapped[str] = mapped_column(String(512))
+    role: Mapped[str] = mapped_column(String(16))  # endpoints | knots | pullpoints
+    arch: Mapped[str] = mapped_column(String(32))
+    name: Mapped[str] = mapped_column(String(100))
+    path: Mapped[str] = mapped_column(String(512))  # relative to the data directory
+    sha256: Mapped[str] = mapped_column(String(64))
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    source: Mapped[ModelSource] = mapped_column(_enum(ModelSource, "model_source"))
+    training_run_id: Mapped[int | None] = mapped_column(ForeignKey("training_runs.id", ondelete="SET NULL"))
     dataset_hash: Mapped[str | None] = mapped_column(String(64))
-    git_sha: Mapped[str | None] = mapped_column(String(40))
+    code: Mapped[str | None] = mapped_column(String(48))
     metrics: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    meta: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # seed, training config, data source
+    active: Mapped[bool] = mapped_column(Boolean, default=False)
+    activated_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class TrainingRun(Base):
+    """One training of a role's network, run by its job; progress and each epoch's figures as it goes."""
+
+    __tablename__ = "training_runs"
+    id: Mapped[int] = mapped_column(primary_key=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), unique=True)
+    role: Mapped[str] = mapped_column(String(16))
+    arch: Mapped[str] = mapped_column(String(32))
+    label_set_id: Mapped[int | None] = mapped_column(ForeignKey("label_sets.id", ondelete="SET NULL"))
+    params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # epochs, seed, batch size, limits
+    progress: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)  # epoch, step, total steps, loss
+    history: Mapped[list[Any]] = mapped_column(JSON, default=list)  # one entry per finished epoch
+    dataset_hash: Mapped[str | None] = mapped_column(String(64))
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    job: Mapped[Job] = relationship(lazy="joined")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import inspect
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,8 +17,10 @@ from server.sgtm.config import SGTMConfig
 from server.sgtm.events import TrialEvent
 from server.sgtm.recording import TrialRecorder
 from server.sgtm.trial import TrialLoop, TrialRun
-from server.vision.backends import make
+from server.vision.backends import LearnedPerception, make
 from server.vision.backends.base import PerceptionBackend
+from server.vision.learned.config import Role
+from server.vision.learned.shipped import ModelRef
 from server.viz.snapshot import SceneFeed, SceneUpdate
 
 
@@ -34,6 +36,14 @@ class TrialSinks:
     @property
     def empty(self) -> bool:
         return self.record_to is None and self.on_event is None and self.on_scene is None
+
+
+def perception_for(name: str, models: Mapping[str, Mapping] | None = None) -> PerceptionBackend:
+    """The named backend; the learned one with the models a trial was launched with (the registry's active ones
+    then), else the shipped ones."""
+    if name == LearnedPerception.name and models:
+        return LearnedPerception(models={Role(r): ModelRef.from_dict(dict(d)) for r, d in models.items()})
+    return make(name)
 
 
 async def run_on_session(
@@ -81,11 +91,14 @@ async def run_sim_trial(
     *,
     cfg: SGTMConfig | None = None,
     cancel: asyncio.Event | None = None,
+    models: Mapping[str, Mapping] | None = None,
 ) -> TrialRun:
-    """Generate the (tier, seed) start state, run the trial on it and close the simulation."""
+    """Generate the (tier, seed) start state, run the trial on it and close the simulation; ``models``: the
+    learned backend's model files by role, as launched."""
     if spec.backend != "sim":
         raise ValueError(f"run_sim_trial runs on the simulator, not {spec.backend!r}")
-    perception = make(spec.perception)  # an unknown backend fails before the start state is built
+    # an unknown backend or a bad model file fails before the start state is built
+    perception = await asyncio.to_thread(perception_for, spec.perception, models)
     session = await asyncio.to_thread(build_sim_session, spec)
     try:
         return await run_on_session(spec, session, sinks, cfg=cfg, perception=perception, cancel=cancel)

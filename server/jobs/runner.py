@@ -332,7 +332,8 @@ class JobRunner:
     async def _run_robot(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
         """A robot trial runs in this process (the robot drivers are async I/O), one at a time."""
         from server.core import TrialSpec
-        from server.jobs.composition import TrialSinks, run_on_session
+        from server.jobs.composition import TrialSinks, perception_for, run_on_session
+        from server.jobs.launch import PERCEPTION_MODELS
 
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial, attempt)
         session = await self.robot.open(spec)
@@ -343,7 +344,9 @@ class JobRunner:
             on_scene=(lambda up: viz.push(r.trial, up)) if viz is not None else None,
         )
         try:
-            await run_on_session(TrialSpec(**spec), session, sinks, cancel=r.cancel)
+            models = spec.pop(PERCEPTION_MODELS, None)
+            perception = await asyncio.to_thread(perception_for, spec["perception"], models)
+            await run_on_session(TrialSpec(**spec), session, sinks, perception=perception, cancel=r.cancel)
         except asyncio.CancelledError:
             await asyncio.shield(session.robot.stop())
             await store.finish(

@@ -26,6 +26,7 @@ def _child(spec: dict, out_dir: str, nice: int, scene: bool, conn: Connection, c
 
     from server.core import TrialSpec
     from server.jobs.composition import TrialSinks, run_sim_trial
+    from server.jobs.launch import PERCEPTION_MODELS
 
     async def main() -> None:
         stop = asyncio.Event()
@@ -36,7 +37,8 @@ def _child(spec: dict, out_dir: str, nice: int, scene: bool, conn: Connection, c
             on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
             on_scene=(lambda up: conn.send(("scene", up))) if scene else None,
         )
-        await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop)
+        models = spec.pop(PERCEPTION_MODELS, None)
+        await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop, models=models)
 
     try:
         asyncio.run(main())

@@ -47,6 +47,9 @@ NEEDS = {
     ("GET", "/api/images/{image_id}/image.png"): "viewer",
     ("PUT", "/api/images/{image_id}/annotation"): "labeler",
     ("POST", "/api/images/{image_id}/review"): "operator",
+    ("GET", "/api/models"): "viewer",
+    ("GET", "/api/models/{model_id}"): "viewer",
+    ("POST", "/api/models/{model_id}/activate"): "operator",
 }
 PARAMS = {
     "trial_id": "1",
@@ -58,6 +61,7 @@ PARAMS = {
     "batch_id": "1",
     "set_id": "1",
     "image_id": "999",
+    "model_id": "999",
 }
 BODIES = {
     ("POST", "/api/trials"): {"tier": 0, "seed": 1},

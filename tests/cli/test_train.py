@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import cv2
+import pytest
 
 from server.vision.label_formats import LabelledImage, to_coco
 from tests.cli.test_commands import run
@@ -54,3 +55,20 @@ def test_train_errors_name_the_problem(tmp_path: Path) -> None:
     assert res.returncode == 2 and "cannot detect knots" in res.stderr
     res = run("train", "knots", "--label-set", "3", "--data-dir", str(tmp_path / "fresh"))
     assert res.returncode == 2 and "run `sgtm db upgrade`" in res.stderr
+
+
+@pytest.mark.slow
+def test_a_trial_runs_with_learned_perception(tmp_path: Path) -> None:
+    from server.vision.learned.config import Role
+    from tests.helpers.models import untrained_model
+
+    flags = []
+    for role in Role:
+        untrained_model(tmp_path / f"{role.value}.pt", role)
+        flags += ["--model", f"{role.value}={tmp_path / f'{role.value}.pt'}"]
+    res = run("trial", "--tier", "0", "--seed", "1", "--perception", "learned", *flags, "--time-cap", "30", "--json")
+    assert res.returncode == 0, res.stderr
+    r = json.loads(res.stdout)
+    assert r["actions"] >= 1 and r["untangled"]  # tier 0 starts untangled; untrained nets decide the rest
+    bad = run("trial", "--tier", "0", "--seed", "1", "--perception", "learned", "--model", "ropes=x.pt")
+    assert bad.returncode == 2 and "expected ROLE=FILE" in bad.stderr

@@ -27,7 +27,7 @@ TABLES = {
     "images",
     "models",
 }
-HEAD = "0002"  # the label sets' revision: this test names it so a new one is noticed
+HEAD = "0003"  # the model registry's revision: this test names it so a new one is noticed
 
 
 async def _tables(url: str) -> set[str]:

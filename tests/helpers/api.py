@@ -20,6 +20,7 @@ ROLES = ("viewer", "labeler", "operator", "admin")
 @asynccontextmanager
 async def running_app(data_dir: Path, db_url: str, **settings) -> AsyncIterator[tuple[object, httpx.AsyncClient]]:
     robot = settings.pop("robot", None)
+    settings.setdefault("shipped_models", False)  # copying the shipped models into every test's registry is slow
     cfg = Settings(data_dir=data_dir, database_url=db_url, admin_password=ADMIN_PASSWORD, **settings)
     app = create_app(cfg, announce=lambda _msg: None, robot=robot)
     async with LifespanManager(app, startup_timeout=60, shutdown_timeout=60) as mgr:

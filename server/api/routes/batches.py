@@ -12,7 +12,7 @@ from server.api.deps import Db, IdPath, Operator, Viewer, services
 from server.api.schemas import BatchCreate, BatchOut
 from server.db.models import Batch, Job, JobStatus, Trial
 from server.db.trial_queries import TrialFilters, scored_rows
-from server.jobs.launch import new_trial
+from server.jobs.launch import new_trial, perception_models
 from server.sgtm.protocol import protocol, tables
 
 router = APIRouter(prefix="/batches", tags=["batches"])
@@ -51,6 +51,7 @@ async def create_batch(body: BatchCreate, request: Request, p: Operator, s: Db) 
     specs = protocol(sorted(body.tiers), body.per_tier, body.seed, body.policy, body.perception, body.time_cap_s)
     if len(specs) > MAX_BATCH_TRIALS:
         raise HTTPException(422, f"per_tier: a batch holds at most {MAX_BATCH_TRIALS} trials")
+    models = await perception_models(svc.sm, svc.settings, body.perception)
     batch = Batch(params={**body.model_dump(), "backend": "sim"}, created_by=p.id)
     s.add(batch)
     await s.flush()
@@ -62,6 +63,7 @@ async def create_batch(body: BatchCreate, request: Request, p: Operator, s: Db) 
                 user_id=p.id,
                 batch_id=batch.id,
                 priority=svc.settings.batch_priority,
+                models=models,
             )
         )
     await s.commit()

@@ -19,7 +19,7 @@ from server.api.trial_views import failure_out, get_trial, trial_out
 from server.db.models import EventRecord, FailureRecord, FailureSource, Job, Role, Trial, Verdict
 from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials
 from server.jobs import store
-from server.jobs.launch import new_trial
+from server.jobs.launch import new_trial, perception_models
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 SSE_KEEPALIVE_S = 15.0
@@ -29,7 +29,8 @@ SSE_REAUTH_S = 5.0
 @router.post("", response_model=TrialOut, status_code=201, summary="Queue a trial")
 async def create_trial(body: TrialCreate, request: Request, p: Operator, s: Db) -> TrialOut:
     svc = services(request)
-    trial = new_trial(svc.settings, body.model_dump(), user_id=p.id)
+    models = await perception_models(svc.sm, svc.settings, body.perception)
+    trial = new_trial(svc.settings, body.model_dump(), user_id=p.id, models=models)
     s.add(trial)
     await s.commit()
     if svc.runner is not None:

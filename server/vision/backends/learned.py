@@ -78,7 +78,7 @@ class LearnedPerception(PerceptionBackend):
                 )
             mf = ModelFile.load(ref.path, ref.sha256)
             if mf.net.role is not role:
-                raise ValueError(f"{ref.path} is a {mf.net.role.value} model, not a {role.value} one")
+                raise ValueError(f"{ref.path} holds a model for {mf.net.role.value}, not for {role.value}")
             self.models[role] = ref
             self._nets[role] = (mf.net, mf.networks(device))
 

@@ -31,17 +31,18 @@ class ModelRef:
         return cls(Role(d["role"]), Path(d["path"]), d.get("sha256"), str(d.get("label", "")))
 
 
-def manifest(folder: Path = SHIPPED_DIR) -> list[dict[str, Any]]:
+def manifest(folder: Path | None = None) -> list[dict[str, Any]]:
     """The shipped models' entries (role, file, sha256, card); none when the folder has no manifest."""
-    path = folder / MANIFEST
+    path = (folder or SHIPPED_DIR) / MANIFEST
     if not path.is_file():
         return []
     entries = json.loads(path.read_text()).get("models", [])
     return [e for e in entries if isinstance(e, dict)]
 
 
-def shipped(folder: Path = SHIPPED_DIR) -> dict[Role, ModelRef]:
+def shipped(folder: Path | None = None) -> dict[Role, ModelRef]:
     """The shipped model of each role that has one."""
+    folder = folder or SHIPPED_DIR
     return {
         Role(e["role"]): ModelRef(Role(e["role"]), folder / e["file"], e.get("sha256"), f"shipped:{e['file']}")
         for e in manifest(folder)
