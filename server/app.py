@@ -15,7 +15,20 @@ from sqlalchemy import func, select
 
 from server.api import errors
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
-from server.api.routes import auth, batches, frames, health, labels, metrics, models, pages, trials, users, viewer
+from server.api.routes import (
+    auth,
+    batches,
+    frames,
+    health,
+    labels,
+    metrics,
+    models,
+    pages,
+    training,
+    trials,
+    users,
+    viewer,
+)
 from server.api.state import Services
 from server.api.throttle import LoginThrottle
 from server.config import Settings
@@ -127,6 +140,7 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         batches.router,
         labels.router,
         models.router,
+        training.router,
         viewer.router,
         health.router,
     ):

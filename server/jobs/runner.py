@@ -15,7 +15,7 @@ from sqlalchemy import select
 from sqlalchemy.ext.asyncio import async_sessionmaker
 
 from server.config import Settings
-from server.db.models import Job, JobKind, JobStatus, LabelSet, Trial
+from server.db.models import Job, JobKind, JobStatus, LabelSet, TrainingRun, Trial
 from server.jobs import store
 from server.jobs.bus import EventBus
 from server.jobs.child_process import supervise
@@ -90,7 +90,7 @@ class JobRunner:
         return self.settings.data_dir
 
     def slots(self, kind: JobKind) -> int:
-        if kind == JobKind.ROBOT_TRIAL:  # one robot: one serial queue
+        if kind in (JobKind.ROBOT_TRIAL, JobKind.TRAIN):  # one robot: one serial queue; training one at a time
             return 1 - sum(r.kind == kind for r in self.running.values())
         # simulated trials and label-set generation share the worker processes
         return self.settings.workers - sum(r.kind in WORKER_KINDS for r in self.running.values())
@@ -164,7 +164,7 @@ class JobRunner:
     async def _claim_loop(self) -> None:
         while not self._stopping:
             claimed = False
-            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET):
+            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET, JobKind.TRAIN):
                 while self.slots(kind) > 0:
                     try:
                         job_id = await store.claim(self.sm, kind, self.worker_id)
@@ -225,6 +225,9 @@ class JobRunner:
         if kind == JobKind.LABEL_SET:
             await self._launch_label_set(job_id)
             return
+        if kind == JobKind.TRAIN:
+            await self._launch_training(job_id)
+            return
         async with self.sm() as s:
             job = await s.get(Job, job_id)
             trial = await s.scalar(select(Trial).where(Trial.job_id == job_id))
@@ -247,6 +250,19 @@ class JobRunner:
         r = _Running(job_id, None, JobKind.LABEL_SET)
         self.running[job_id] = r
         work = run_label_set(self.sm, self.settings, set_id, r.cancel)
+        r.task = asyncio.create_task(self._guard(r, work), name=f"job-{job_id}")
+
+    async def _launch_training(self, job_id: int) -> None:
+        from server.jobs.train_job import run_training
+
+        async with self.sm() as s:
+            run_id = await s.scalar(select(TrainingRun.id).where(TrainingRun.job_id == job_id))
+        if run_id is None:
+            await store.finish(self.sm, job_id, JobStatus.FAILED, "job has no training run")
+            return
+        r = _Running(job_id, None, JobKind.TRAIN)
+        self.running[job_id] = r
+        work = run_training(self.sm, self.settings, self.bus, run_id, r.cancel)
         r.task = asyncio.create_task(self._guard(r, work), name=f"job-{job_id}")
 
     async def _guard(self, r: _Running, coro: Coroutine[Any, Any, tuple[JobStatus, str | None]]) -> None:

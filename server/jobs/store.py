@@ -137,7 +137,7 @@ async def recover(
 ) -> list[Recovered]:
     """Jobs a dead worker left ``running``: robot trials become ``interrupted`` (the cable and robot are in an
     unknown state, an operator must reset them); simulated trials are requeued while attempts remain, by policy;
-    label-set generation is requeued while attempts remain."""
+    label-set generation and training runs are requeued while attempts remain (they resume)."""
     cutoff = utcnow() - timedelta(seconds=stale_after_s)
     out: list[Recovered] = []
     async with sm() as s, s.begin():
@@ -146,9 +146,13 @@ async def recover(
             stale = job.heartbeat_at is None or job.heartbeat_at < cutoff
             if not (stale or _local_worker_dead(job.worker_id)):
                 continue
-            # a label set's generation resumes where it stopped, so it is always requeued while attempts remain
+            # a label set's generation and a training run resume where they stopped, so they are always requeued
+            # while attempts remain
             requeue = (
-                ((job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue") or job.kind == JobKind.LABEL_SET)
+                (
+                    (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue")
+                    or job.kind in (JobKind.LABEL_SET, JobKind.TRAIN)
+                )
                 and not job.cancel_requested
                 and job.attempt < min(job.max_attempts, sim_max_attempts)
             )

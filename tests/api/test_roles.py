@@ -50,6 +50,11 @@ NEEDS = {
     ("GET", "/api/models"): "viewer",
     ("GET", "/api/models/{model_id}"): "viewer",
     ("POST", "/api/models/{model_id}/activate"): "operator",
+    ("POST", "/api/training-runs"): "operator",
+    ("GET", "/api/training-runs"): "viewer",
+    ("GET", "/api/training-runs/{run_id}"): "viewer",
+    ("POST", "/api/training-runs/{run_id}/cancel"): "operator",
+    ("POST", "/api/training-runs/{run_id}/resume"): "operator",
 }
 PARAMS = {
     "trial_id": "1",
@@ -62,6 +67,7 @@ PARAMS = {
     "set_id": "1",
     "image_id": "999",
     "model_id": "999",
+    "run_id": "999",
 }
 BODIES = {
     ("POST", "/api/trials"): {"tier": 0, "seed": 1},
@@ -72,6 +78,7 @@ BODIES = {
     ("POST", "/api/label-sets/{set_id}/images"): {"trial_id": 1, "n": 0},
     ("POST", "/api/label-sets/{set_id}/import"): {"images": [], "annotations": []},
     ("PUT", "/api/images/{image_id}/annotation"): {"endpoints": []},
+    ("POST", "/api/training-runs"): {"role": "knots", "label_set_id": 1},
 }
 
 
