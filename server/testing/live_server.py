@@ -29,6 +29,7 @@ class LiveServer:
     proc: subprocess.Popen
     url: str
     log: Path
+    data_dir: Path
 
     def children(self) -> list[int]:
         out = subprocess.run(["pgrep", "-P", str(self.proc.pid)], capture_output=True, text=True).stdout
@@ -96,7 +97,7 @@ def start(
             raise RuntimeError(f"sgtm serve exited with {proc.returncode}:\n{log.read_text()}")
         with contextlib.suppress(httpx.HTTPError):  # not listening yet
             if httpx.get(f"{url}/api/health", timeout=2).status_code == 200:
-                return LiveServer(proc, url, log)
+                return LiveServer(proc, url, log, data_dir)
         time.sleep(0.2)
     proc.kill()
     raise RuntimeError(f"sgtm serve did not answer within {timeout_s} s:\n{log.read_text()}")

@@ -7,31 +7,14 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
-import cv2
-
-from server.db.models import Image, LabelSet, SuggestionSource
 from tests.helpers.api import make_api, running_app
 from tests.helpers.db import ONLY_SQLITE
-from tests.vision.learned.synthetic import sample
+from tests.helpers.label_sets import synthetic_label_set
 
 
 async def _label_set(app, n: int, name: str = "synthetic", labelled: bool = True) -> int:
     svc = app.state.services
-    async with svc.sm() as s:
-        ls = LabelSet(name=name)
-        s.add(ls)
-        await s.flush()
-        for i in range(n):
-            smp = sample(i)
-            rel = f"label_sets/{ls.id}/{i}.png"
-            (svc.settings.data_dir / rel).parent.mkdir(parents=True, exist_ok=True)
-            cv2.imwrite(str(svc.settings.data_dir / rel), smp.gray)
-            img = Image(label_set_id=ls.id, path=rel, width=160, height=120, frame_n=i)
-            if labelled:
-                img.suggestion, img.suggestion_source = smp.annotation.to_doc(), SuggestionSource.SIM
-            s.add(img)
-        await s.commit()
-        return ls.id
+    return await synthetic_label_set(svc.sm, svc.settings.data_dir, n, name, labelled)
 
 
 async def _until(client, url: str, headers: dict, done, what: str, timeout_s: float = 600.0) -> dict:

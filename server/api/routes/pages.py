@@ -20,7 +20,7 @@ from server.api.deps import Principal, optional_principal, services
 from server.api.schemas import MAX_INT
 from server.api.trial_views import failure_out, trial_out
 from server.core import Knot, Position, Separation, Tightness
-from server.db.models import FailureRecord, FrameRecord, LabelSet, Role, Trial
+from server.db.models import FailureRecord, FrameRecord, LabelSet, Role, TrainingRun, Trial
 from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials, scored_rows
 from server.sgtm.failures import MODE_NAMES
 from server.sgtm.metrics import FAILURE_MODES
@@ -287,6 +287,37 @@ async def label_page(request: Request, me: PageUser, set_id: int, image: int | N
         "classes": [c.value for c in KnotClass],
     }
     return _render(request, "label.html", me, ls=ls, boot=_script_json(boot), can_label=boot["canLabel"])
+
+
+@router.get("/training")
+async def training_page(request: Request, me: PageUser) -> Response:
+    """Training runs and the registry's models; operators launch runs here."""
+    from server.vision.learned.config import DEFAULT_ARCH, ROLE_ARCHS
+
+    boot = {
+        "canOperate": me.role.allows(Role.OPERATOR),
+        "archs": {r.value: [a.value for a in archs] for r, archs in ROLE_ARCHS.items()},
+        "defaults": {r.value: a.value for r, a in DEFAULT_ARCH.items()},
+    }
+    return _render(request, "training.html", me, boot=_script_json(boot), can_operate=boot["canOperate"])
+
+
+@router.get("/training/{run_id}")
+async def training_run_page(request: Request, me: PageUser, run_id: int) -> Response:
+    """One run: live progress, loss and validation curves, cancel and resume."""
+    async with services(request).sm() as s:
+        run = await s.get(TrainingRun, run_id) if 1 <= run_id <= MAX_INT else None
+    if run is None:
+        return _render(
+            request,
+            "error.html",
+            me,
+            status_code=404,
+            title="No such training run",
+            message=f"There is no training run {run_id}.",
+        )
+    boot = {"run": run.id, "canOperate": me.role.allows(Role.OPERATOR)}
+    return _render(request, "training_run.html", me, run=run, boot=_script_json(boot))
 
 
 @router.get("/metrics")

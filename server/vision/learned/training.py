@@ -44,6 +44,7 @@ class Progress:
     loss: float | None
     val: dict[str, Any] | None = None
     resumed_from_step: int | None = None  # where this run picked up a checkpoint, if it did
+    seconds: float | None = None  # training time so far, across resumes
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -264,7 +265,7 @@ class Trainer:
                 position = min(position + bs, len(units))
                 step += 1
                 if on_progress:
-                    on_progress(Progress(epoch + 1, self.cfg.epochs, step, total, loss, None, resumed_from))
+                    on_progress(Progress(epoch + 1, self.cfg.epochs, step, total, loss, None, resumed_from, elapsed()))
                 if time.monotonic() - last_ck >= CHECKPOINT_EVERY_S:
                     checkpoint()
                     last_ck = time.monotonic()
@@ -288,7 +289,7 @@ class Trainer:
             checkpoint()
             last_ck = time.monotonic()
             if on_progress:
-                on_progress(Progress(epoch, self.cfg.epochs, step, total, mean_loss, val, resumed_from))
+                on_progress(Progress(epoch, self.cfg.epochs, step, total, mean_loss, val, resumed_from, elapsed()))
         if status != "finished":
             checkpoint()
         model_path = sha = None
