@@ -10,16 +10,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from server.core import CameraModel
+from server.jobs.composition import perception_for
 from server.sim import labels as sim_labels
-from server.sim import tiers, tracing_views
+from server.sim import tiers, topology, tracing_views
 from server.sim.render import Capture, Renderer
-from server.vision.backends import PerceptionBackend, make
+from server.vision.backends import PerceptionBackend
 from server.vision.capture_folder import truth_from_labels
 from server.vision.frame import Frame
 from server.vision.percept import Keypoint, Percept
 from server.vision.scoring import Confusion, Counts, match_endpoints, match_knots
 
 Progress = Callable[[str], None]
+ENDPOINT_MATCH_PX = 8.0  # issue 16's endpoint figures; the older 10 px figure stays beside it
 
 
 def to_frame(capture: Capture, truth: dict | None = None) -> Frame:
@@ -48,16 +50,23 @@ def _median(xs: list[float]) -> float | None:
 
 
 def run(
-    n: int, seed: int, backend: str = "classical", views_per_kind: int = 2, progress: Progress | None = None
+    n: int,
+    seed: int,
+    backend: str = "classical",
+    views_per_kind: int = 2,
+    progress: Progress | None = None,
+    models: dict[str, dict] | None = None,
 ) -> dict:
-    """Score ``backend`` on ``n`` scenes (tiers 0, 1, 2 in turn) and on tracing views; returns the figures."""
+    """Score ``backend`` on ``n`` scenes (tiers 0, 1, 2 in turn) and on tracing views (endpoints, and the stop
+    condition); returns the figures. ``models``: the learned backend's files by role (else the shipped ones)."""
     if n < 1:
         raise ValueError("--n must be at least 1")
     say = progress or (lambda _msg: None)
     renderer = Renderer()
-    perception: PerceptionBackend = make(backend)
+    perception: PerceptionBackend = perception_for(backend, models)
     per_tier = {t: SceneScores.empty() for t in (0, 1, 2)}
     overall = SceneScores.empty()
+    endpoints_8px = Counts()
     render_ms: list[float] = []
     skipped: list[int] = []
     perceive_ms: list[float] = []
@@ -79,6 +88,7 @@ def run(
         gt = truth_from_labels(labels)
         per_tier[tier].add(pred, gt)
         overall.add(pred, gt)
+        endpoints_8px.add(*match_endpoints(pred.endpoints, gt.endpoints, ENDPOINT_MATCH_PX))
     # Steady-state frame time: the last scene again and again (the first frame of each new scene pays for cold
     # caches after the physics).
     steady: list[float] = []
@@ -87,15 +97,21 @@ def run(
             steady.append(renderer.render_world(state.world).timing_ms["total"])
     confusion = Confusion()
     stop_ms: list[float] = []
+    view_endpoints = Counts()
     for kind in tracing_views.VIEW_KINDS:
         for j in range(views_per_kind):
             say(f"tracing view {kind} {j + 1}/{views_per_kind}")
             view = tracing_views.build(kind, seed + j)
             capture = renderer.render_world(view.world)
+            points = view.world.cable_points()
+            view_labels = sim_labels.scene_labels(points, topology.analyze(points), capture, view.world.cfg.cable)
             frame = to_frame(capture)
             eps: list[Keypoint] | None = None
             if backend == "oracle":
                 eps = _true_endpoints(view)
+            else:
+                truth_eps = truth_from_labels(view_labels).endpoints
+                view_endpoints.add(*match_endpoints(perception.endpoints(frame), truth_eps, ENDPOINT_MATCH_PX))
             t0 = time.perf_counter()
             result = perception.stop_condition(frame, view.gripper, view.front, view.remaining_m, eps)
             stop_ms.append((time.perf_counter() - t0) * 1e3)
@@ -106,6 +122,8 @@ def run(
         "seed": seed,
         "skipped_seeds": skipped,
         "endpoints": overall.endpoints.to_dict(),
+        "endpoints_8px": endpoints_8px.to_dict(),
+        "tracing_view_endpoints_8px": view_endpoints.to_dict(),
         "knots": overall.knots.to_dict(),
         "knots_with_class": overall.knots_with_class.to_dict(),
         "per_tier": {
@@ -141,6 +159,8 @@ def describe(fig: dict) -> list[str]:
     lines = [
         f"perception benchmark: backend {fig['backend']}, {fig['n_scenes']} scenes from seed {fig['seed']}",
         f"  endpoints (10 px):            {pr(fig['endpoints'])}",
+        f"  endpoints (8 px):             {pr(fig['endpoints_8px'])}",
+        f"  tracing-view endpoints (8 px): {pr(fig['tracing_view_endpoints_8px'])}",
         f"  knots (IoU >= 0.5):           {pr(fig['knots'])}",
         f"  knots with class:             {pr(fig['knots_with_class'])}",
     ]

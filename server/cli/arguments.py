@@ -63,3 +63,32 @@ def service_settings(args: argparse.Namespace):
     except OSError as e:
         raise CliError(f"--data-dir {settings.data_dir}: {e.strerror}") from None
     return settings
+
+
+def add_model_argument(p: argparse.ArgumentParser) -> None:
+    """--model ROLE=FILE, repeatable: the learned backend's model files."""
+    p.add_argument(
+        "--model",
+        action="append",
+        metavar="ROLE=FILE",
+        help="learned perception: a model file for endpoints, knots or pullpoints (default: the shipped models)",
+    )
+
+
+def model_refs(given: list[str] | None) -> dict[str, dict] | None:
+    """``--model ROLE=FILE`` flags as the learned backend's models (the shipped ones fill the other roles)."""
+    if not given:
+        return None
+    from server.vision.learned.config import Role
+    from server.vision.learned.shipped import shipped
+
+    refs = {r.value: ref.to_dict() for r, ref in shipped().items()}
+    roles = [r.value for r in Role]
+    for g in given:
+        role, sep, path = g.partition("=")
+        if not sep or role not in roles or not path:
+            raise CliError(f"--model {g!r}: expected ROLE=FILE with ROLE one of {', '.join(roles)}")
+        if not Path(path).is_file():
+            raise CliError(f"--model {g!r}: no such file {path}")
+        refs[role] = {"role": role, "path": path, "sha256": None, "label": f"file:{path}"}
+    return refs

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from server.cli.arguments import add_model_argument, model_refs
 from server.cli.output import CliError, print_figures
 
 
@@ -62,7 +63,9 @@ def _bench_perception(args: argparse.Namespace) -> int:
             bar.update(1)
 
     try:
-        figures = perception.run(args.n, args.seed, args.backend, args.views, progress=step)
+        figures = perception.run(
+            args.n, args.seed, args.backend, args.views, progress=step, models=model_refs(args.model)
+        )
     except ValueError as e:
         raise CliError(str(e)) from e
     finally:
@@ -71,15 +74,41 @@ def _bench_perception(args: argparse.Namespace) -> int:
     return print_figures(figures, perception.describe, args.json)
 
 
+def _bench_nets(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from server.bench import nets
+
+    bar = None if args.json else tqdm(desc="networks", unit="net", file=sys.stderr)
+
+    def step(msg: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(msg)
+            bar.update(1)
+
+    try:
+        figures = nets.run(args.repeats, args.threads, progress=step)
+    finally:
+        if bar is not None:
+            bar.close()
+    return print_figures(figures, nets.describe, args.json)
+
+
 def register(sub, bench) -> None:
     """The subcommands of this domain, under ``sgtm`` (``sub``) and ``sgtm bench`` (``bench``)."""
     bp = bench.add_parser("perception", help="detection precision/recall, stop-condition confusion, timings")
     bp.add_argument("--n", type=int, required=True, help="number of scenes (tiers 0, 1, 2 in turn)")
     bp.add_argument("--seed", type=int, required=True)
-    bp.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    bp.add_argument("--backend", choices=("classical", "oracle", "learned"), default="classical")
+    add_model_argument(bp)
     bp.add_argument("--views", type=int, default=2, help="simulated tracing views per kind (knot, loop, ...)")
     bp.add_argument("--json", action="store_true")
     bp.set_defaults(func=_bench_perception)
+    bn = bench.add_parser("nets", help="forward-pass time of each perception network and of a learned perceive step")
+    bn.add_argument("--repeats", type=int, default=5)
+    bn.add_argument("--threads", type=int, help="torch threads (default: torch's choice)")
+    bn.add_argument("--json", action="store_true")
+    bn.set_defaults(func=_bench_nets)
 
     pc = sub.add_parser("perceive", help="endpoints and knots in a capture folder")
     pc.add_argument("dir", help="folder with depth.npy, gray.png, points.npy, camera.json (labels.json)")

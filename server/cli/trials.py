@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from server.cli.arguments import add_scene_arguments
+from server.cli.arguments import add_model_argument, add_scene_arguments, model_refs
 from server.cli.output import CliError, print_figures
 
 
@@ -34,25 +34,6 @@ def _trial_spec(args: argparse.Namespace):
         perception=args.perception,
         time_cap_s=args.time_cap,
     )
-
-
-def _model_args(given: list[str] | None) -> dict[str, dict] | None:
-    """``--model ROLE=FILE`` flags as the learned backend's models (the shipped ones fill the other roles)."""
-    if not given:
-        return None
-    from server.vision.learned.config import Role
-    from server.vision.learned.shipped import shipped
-
-    refs = {r.value: ref.to_dict() for r, ref in shipped().items()}
-    roles = [r.value for r in Role]
-    for g in given:
-        role, sep, path = g.partition("=")
-        if not sep or role not in roles or not path:
-            raise CliError(f"--model {g!r}: expected ROLE=FILE with ROLE one of {', '.join(roles)}")
-        if not Path(path).is_file():
-            raise CliError(f"--model {g!r}: no such file {path}")
-        refs[role] = {"role": role, "path": path, "sha256": None, "label": f"file:{path}"}
-    return refs
 
 
 def _trial(args: argparse.Namespace) -> int:
@@ -82,7 +63,7 @@ def _trial(args: argparse.Namespace) -> int:
         bar.refresh()
 
     out = Path(args.out) if args.out else None
-    models = _model_args(args.model)
+    models = model_refs(args.model)
     try:
         run = asyncio.run(run_sim_trial(spec, TrialSinks(record_to=out, on_event=on_event), models=models))
     except (ValueError, StartStateError) as e:
@@ -245,12 +226,7 @@ def register(sub, bench) -> None:
     add_scene_arguments(tr)
     tr.add_argument("--policy", default="sgtm1")
     tr.add_argument("--perception", default="classical", help="classical | oracle | learned")
-    tr.add_argument(
-        "--model",
-        action="append",
-        metavar="ROLE=FILE",
-        help="learned perception: a model file for endpoints, knots or pullpoints (default: the shipped models)",
-    )
+    add_model_argument(tr)
     tr.add_argument("--time-cap", type=float, help="override the paper's cap for the tier (s of trial time)")
     tr.add_argument("--out", help="folder for events.jsonl and the frames")
     tr.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -72,3 +72,19 @@ def test_a_trial_runs_with_learned_perception(tmp_path: Path) -> None:
     assert r["actions"] >= 1 and r["untangled"]  # tier 0 starts untangled; untrained nets decide the rest
     bad = run("trial", "--tier", "0", "--seed", "1", "--perception", "learned", "--model", "ropes=x.pt")
     assert bad.returncode == 2 and "expected ROLE=FILE" in bad.stderr
+
+
+def test_bench_nets_times_every_architecture_and_a_perceive_step() -> None:
+    res = run("bench", "nets", "--repeats", "1", "--json")
+    assert res.returncode == 0, res.stderr
+    fig = json.loads(res.stdout)
+    assert set(fig["forward_ms"]) == {
+        "endpoints/compact_heatmap",
+        "endpoints/fcn_resnet50",
+        "knots/compact_centernet",
+        "knots/maskrcnn_resnet50_fpn",
+        "pullpoints/compact_cascade",
+        "pullpoints/resnet34_cascade",
+    }
+    assert all(f["ms"] > 0 for f in fig["forward_ms"].values())
+    assert fig["perceive_step_ms"] > 0 and fig["perceive_step_knots"] == 2
