@@ -74,6 +74,7 @@ def test_a_trial_runs_with_learned_perception(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "expected ROLE=FILE" in bad.stderr
 
 
+@pytest.mark.slow
 def test_bench_nets_times_every_architecture_and_a_perceive_step() -> None:
     res = run("bench", "nets", "--repeats", "1", "--json")
     assert res.returncode == 0, res.stderr
