@@ -45,6 +45,7 @@ class JobKind(enum.StrEnum):
     ROBOT_TRIAL = "robot_trial"
     LABEL_SET = "label_set"  # simulated frames generated into a label set
     TRAIN = "train"  # a training run of a perception network
+    SUGGEST = "suggest"  # the active models pre-annotate a label set's images
 
 
 class JobStatus(enum.StrEnum):

@@ -90,7 +90,7 @@ class JobRunner:
         return self.settings.data_dir
 
     def slots(self, kind: JobKind) -> int:
-        if kind in (JobKind.ROBOT_TRIAL, JobKind.TRAIN):  # one robot: one serial queue; training one at a time
+        if kind in (JobKind.ROBOT_TRIAL, JobKind.TRAIN, JobKind.SUGGEST):  # one robot; one training; one suggester
             return 1 - sum(r.kind == kind for r in self.running.values())
         # simulated trials and label-set generation share the worker processes
         return self.settings.workers - sum(r.kind in WORKER_KINDS for r in self.running.values())
@@ -164,7 +164,7 @@ class JobRunner:
     async def _claim_loop(self) -> None:
         while not self._stopping:
             claimed = False
-            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET, JobKind.TRAIN):
+            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET, JobKind.TRAIN, JobKind.SUGGEST):
                 while self.slots(kind) > 0:
                     try:
                         job_id = await store.claim(self.sm, kind, self.worker_id)
@@ -228,6 +228,9 @@ class JobRunner:
         if kind == JobKind.TRAIN:
             await self._launch_training(job_id)
             return
+        if kind == JobKind.SUGGEST:
+            await self._launch_suggestions(job_id)
+            return
         async with self.sm() as s:
             job = await s.get(Job, job_id)
             trial = await s.scalar(select(Trial).where(Trial.job_id == job_id))
@@ -263,6 +266,17 @@ class JobRunner:
         r = _Running(job_id, None, JobKind.TRAIN)
         self.running[job_id] = r
         work = run_training(self.sm, self.settings, self.bus, run_id, r.cancel)
+        r.task = asyncio.create_task(self._guard(r, work), name=f"job-{job_id}")
+
+    async def _launch_suggestions(self, job_id: int) -> None:
+        from server.jobs.suggest_job import run_suggestions
+
+        async with self.sm() as s:
+            job = await s.get(Job, job_id)
+        assert job is not None
+        r = _Running(job_id, None, JobKind.SUGGEST)
+        self.running[job_id] = r
+        work = run_suggestions(self.sm, self.settings, dict(job.params), r.cancel)
         r.task = asyncio.create_task(self._guard(r, work), name=f"job-{job_id}")
 
     async def _guard(self, r: _Running, coro: Coroutine[Any, Any, tuple[JobStatus, str | None]]) -> None:

@@ -151,7 +151,7 @@ async def recover(
             requeue = (
                 (
                     (job.kind == JobKind.SIM_TRIAL and sim_policy == "requeue")
-                    or job.kind in (JobKind.LABEL_SET, JobKind.TRAIN)
+                    or job.kind in (JobKind.LABEL_SET, JobKind.TRAIN, JobKind.SUGGEST)
                 )
                 and not job.cancel_requested
                 and job.attempt < min(job.max_attempts, sim_max_attempts)

@@ -50,6 +50,7 @@ NEEDS = {
     ("GET", "/api/models"): "viewer",
     ("GET", "/api/models/{model_id}"): "viewer",
     ("POST", "/api/models/{model_id}/activate"): "operator",
+    ("POST", "/api/label-sets/{set_id}/suggest"): "labeler",
     ("POST", "/api/training-runs"): "operator",
     ("GET", "/api/training-runs"): "viewer",
     ("GET", "/api/training-runs/{run_id}"): "viewer",

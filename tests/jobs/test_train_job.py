@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+from sqlalchemy import select
+
 from tests.helpers.api import make_api, running_app
 from tests.helpers.db import ONLY_SQLITE
 from tests.helpers.label_sets import synthetic_label_set
@@ -71,3 +73,50 @@ async def test_a_training_run_trains_registers_cancels_and_resumes(tmp_path: Pat
         assert run["progress"]["resumed_from_step"] >= stopped_at - 1 >= 2
         await client.post(f"{url}/cancel", headers=op)
         await _until(client, url, viewer, lambda x: x["status"] == "cancelled", "second cancel")
+
+
+@ONLY_SQLITE
+async def test_the_active_models_suggest_for_unlabelled_images_only(tmp_path: Path, db_url: str) -> None:
+    from server.db.models import Image, ImageStatus, ModelSource
+    from server.jobs import model_registry as reg
+    from server.vision.annotation import validate_annotation
+    from server.vision.learned.config import Role
+    from tests.helpers.models import untrained_model
+
+    async with running_app(tmp_path / "data", db_url, workers=1, heartbeat_s=0.5) as (app, client):
+        api = await make_api(app, client)
+        lab = api.auth("labeler")
+        svc = app.state.services
+        set_id = await _label_set(app, 4, labelled=False)
+        r = await client.post(f"/api/label-sets/{set_id}/suggest", headers=lab)
+        assert r.status_code == 409 and "no active endpoints or knots model" in r.json()["detail"]
+        for role in Role:
+            untrained_model(tmp_path / f"{role.value}.pt", role)
+            entry = await reg.register(
+                svc.sm, svc.settings.data_dir, tmp_path / f"{role.value}.pt", ModelSource.TRAINED
+            )
+            await reg.activate(svc.sm, svc.settings.data_dir, entry.id)
+        async with svc.sm() as s:
+            first = await s.scalar(select(Image.id).where(Image.label_set_id == set_id).order_by(Image.id))
+            img = await s.get(Image, first)
+            img.annotation, img.status, img.version = {"endpoints": [{"x": 5.0, "y": 5.0}]}, ImageStatus.LABELLED, 2
+            await s.commit()
+        r = await client.post(f"/api/label-sets/{set_id}/suggest", headers=lab)
+        assert r.status_code == 202 and set(r.json()["models"]) == {"endpoints", "knots", "pullpoints"}, r.text
+
+        async def sources() -> list:
+            async with svc.sm() as s:
+                rows = await s.scalars(select(Image).where(Image.label_set_id == set_id))
+                return [(i.id, i.suggestion_source, i.suggestion, i.annotation) for i in rows]
+
+        loop = asyncio.get_running_loop()
+        end = loop.time() + 600  # a hang guard
+        while sum(1 for _, src, _, _ in await sources() if src == "model") < 3:
+            assert loop.time() < end, await sources()
+            await asyncio.sleep(0.3)
+        for image_id, src, sug, ann in await sources():
+            if image_id == first:
+                assert src is None and ann == {"endpoints": [{"x": 5.0, "y": 5.0}]}  # a person's labels win
+            else:
+                assert src == "model"
+                validate_annotation(sug, 160, 120)

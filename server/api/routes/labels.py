@@ -41,6 +41,7 @@ from server.db.label_queries import (
     trial_frames,
 )
 from server.db.models import FrameRecord, Image, ImageStatus, Job, JobKind, LabelSet, SuggestionSource, Trial, User
+from server.jobs import model_registry
 from server.vision import label_formats
 from server.vision.annotation import validate_annotation
 from server.vision.image_files import png_size
@@ -455,3 +456,33 @@ async def import_set(
     return ImportOut(
         images=sum(1 for x in parsed if x.annotation or x.suggestion), annotations=n_ann, suggestions=n_sug
     )
+
+
+@router.post(
+    "/label-sets/{set_id}/suggest",
+    status_code=202,
+    summary="Pre-annotate the set's unlabelled images with the active models (a job; labels are never touched)",
+)
+async def suggest_set(
+    set_id: IdPath,
+    request: Request,
+    p: Labeler,
+    s: Db,
+    replace_sim: Annotated[bool, Query(description="also replace the simulator's own ground truth")] = False,
+) -> dict[str, Any]:
+    svc = services(request)
+    await _get_set(s, set_id)
+    refs = await model_registry.active_refs(svc.sm, svc.settings.data_dir)
+    models = {r.value: ref.to_dict() for r, ref in refs.items()}
+    if not ({"endpoints", "knots"} & set(models)):
+        raise HTTPException(409, "no active endpoints or knots model to suggest with: train one and activate it")
+    job = Job(
+        kind=JobKind.SUGGEST,
+        params={"label_set_id": set_id, "replace_sim": replace_sim, "models": models},
+        max_attempts=svc.settings.sim_max_attempts,
+    )
+    s.add(job)
+    await s.commit()
+    if svc.runner is not None:
+        svc.runner.wake()
+    return {"job_id": job.id, "status": job.status.value, "models": {r: m["label"] for r, m in models.items()}}

@@ -1,5 +1,6 @@
 """The model registry (role, architecture, file with sha256, training run, dataset hash, metrics, one active model
-per role) in place of the unused models table, training runs with their progress, and training as a job kind.
+per role) in place of the unused models table, training runs with their progress, and training and model
+suggestions for a label set as job kinds.
 
 Revision ID: 0003
 Revises: 0002
@@ -21,7 +22,7 @@ branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
 OLD_KINDS = ('sim_trial', 'robot_trial', 'label_set')
-NEW_KINDS = ('sim_trial', 'robot_trial', 'label_set', 'train')
+NEW_KINDS = ('sim_trial', 'robot_trial', 'label_set', 'train', 'suggest')
 
 
 def _job_kinds(kinds: tuple[str, ...]) -> None:
@@ -78,7 +79,7 @@ def upgrade() -> None:
 
 
 def downgrade() -> None:
-    op.execute("DELETE FROM jobs WHERE kind = 'train'")
+    op.execute("DELETE FROM jobs WHERE kind IN ('train', 'suggest')")
     _job_kinds(OLD_KINDS)
     op.drop_index('uq_models_active_role', table_name='models')
     op.drop_table('models')
