@@ -12,8 +12,8 @@ from server.cli.output import CliError, print_figures
 
 
 def _perceive(args: argparse.Namespace) -> int:
+    from server.jobs.composition import perception_for
     from server.vision import capture_folder
-    from server.vision.backends import make
 
     folder = Path(args.dir)
     try:
@@ -26,8 +26,8 @@ def _perceive(args: argparse.Namespace) -> int:
             if args.backend == "oracle":
                 _, raw = capture_folder.load_labels(folder)
                 frame = type(frame)(frame.depth, frame.gray, frame.points, frame.camera, raw)
-            result = make(args.backend).perceive(frame).to_dict()
-    except capture_folder.CaptureFolderError as e:
+            result = perception_for(args.backend, model_refs(args.model)).perceive(frame).to_dict()
+    except (capture_folder.CaptureFolderError, ValueError) as e:
         raise CliError(str(e)) from e
     if args.json:
         print(json.dumps(result))
@@ -112,7 +112,8 @@ def register(sub, bench) -> None:
 
     pc = sub.add_parser("perceive", help="endpoints and knots in a capture folder")
     pc.add_argument("dir", help="folder with depth.npy, gray.png, points.npy, camera.json (labels.json)")
-    pc.add_argument("--backend", choices=("classical", "oracle"), default="classical")
+    pc.add_argument("--backend", choices=("classical", "oracle", "learned"), default="classical")
+    add_model_argument(pc)
     pc.add_argument("--labels", action="store_true", help="print the ground truth (labels.json) instead")
     pc.add_argument("--json", action="store_true")
     pc.set_defaults(func=_perceive)
