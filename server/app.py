@@ -68,11 +68,10 @@ async def _import_shipped_models(sm, settings: Settings, announce=print) -> None
     """The models that ship with the package enter the registry on first start (each activated where its role
     has no active model yet). A broken shipped file is reported, and the service starts without it."""
     from server.jobs.model_registry import import_shipped
-    from server.vision.learned.model_file import ModelFileError
 
     try:
         added = await import_shipped(sm, settings.data_dir)
-    except (ModelFileError, OSError, ImportError) as e:
+    except (ValueError, KeyError, TypeError, OSError, ImportError) as e:  # a bad manifest or file: named, skipped
         log.warning("shipped models not imported: %s", e)
         return
     for m in added:

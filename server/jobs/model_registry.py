@@ -176,9 +176,12 @@ async def import_shipped(sm: async_sessionmaker, data_dir: Path, folder: Path | 
             known = await s.scalar(select(func.count()).select_from(ModelEntry).where(ModelEntry.sha256 == e["sha256"]))
         if known:
             continue
-        entry = await register(
-            sm, data_dir, folder / e["file"], ModelSource.SHIPPED, name=e.get("name"), sha256=e["sha256"]
-        )
+        try:
+            entry = await register(
+                sm, data_dir, folder / e["file"], ModelSource.SHIPPED, name=e.get("name"), sha256=e["sha256"]
+            )
+        except RegistryError:  # another process registered it at the same moment
+            continue
         async with sm() as s:
             has_active = await s.scalar(
                 select(func.count()).select_from(ModelEntry).where(ModelEntry.role == entry.role, ModelEntry.active)

@@ -6,6 +6,7 @@ asked to be replaced; a labelled image is never touched."""
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import signal
 import threading
@@ -19,6 +20,8 @@ from sqlalchemy.ext.asyncio import async_sessionmaker
 from server.config import Settings
 from server.db.models import Image, JobStatus, SuggestionSource
 from server.jobs.child_process import ChildProcess, report_error, supervise, watch_parent
+
+log = logging.getLogger("sgtm.jobs")
 
 
 def suggestion(gray: Any, nets: dict[str, Any], decode: Any) -> dict[str, Any]:
@@ -104,6 +107,9 @@ async def run_suggestions(
         nonlocal error, done
         if kind == "error":
             error = str(payload)
+        if kind == "skipped":  # an unreadable file: named in the log, the others still get suggestions
+            log.warning("suggestions: image %s skipped: %s", payload["image_id"], payload["reason"])
+            done += 1
         if kind != "suggestion":
             return
         async with sm() as s, s.begin():

@@ -59,13 +59,14 @@ def _child(params: dict[str, Any], folder: str, nice: int, conn: Connection, can
             max_minutes=params.get("max_minutes"),
             threads=params.get("threads"),
         )
-        trainer = Trainer(net, cfg, samples, Path(folder), meta={"label_set": params.get("label_set_id")})
+        meta = {"label_set": params.get("label_set_id"), "training_run": params.get("run_id")}
+        trainer = Trainer(net, cfg, samples, Path(folder), meta=meta)
         last = 0.0
 
         def progress(p) -> None:
             nonlocal last
             now = time.monotonic()
-            if p.val is not None:
+            if p.epoch_end:
                 conn.send(("epoch", p.to_dict()))
             elif now - last >= PROGRESS_EVERY_S:
                 conn.send(("progress", p.to_dict()))
@@ -115,7 +116,7 @@ async def run_training(
         if run is None:
             return JobStatus.FAILED, f"training run {run_id} is gone"
     await write_snapshot(sm, settings, run)
-    params = {**run.params, "role": run.role, "arch": run.arch, "label_set_id": run.label_set_id}
+    params = {**run.params, "role": run.role, "arch": run.arch, "label_set_id": run.label_set_id, "run_id": run.id}
     error: str | None = None
     result: dict[str, Any] | None = None
 
@@ -152,6 +153,8 @@ async def run_training(
         return JobStatus.FAILED, error or f"the training process exited with code {code}"
     if result["status"] == "cancelled":
         return JobStatus.CANCELLED, None
+    if not result.get("model_path"):  # the time limit came before the first epoch's end: resumable
+        return JobStatus.CANCELLED, "the time limit came before an epoch finished; resume it with more time"
     from server.jobs.model_registry import register
 
     model_path = result.get("model_path")

@@ -30,7 +30,10 @@ async def label_set_samples(sm: async_sessionmaker, data_dir: Path, set_id: int)
             doc = img.suggestion
         if doc is None:
             continue
-        ann = validate_annotation(doc, img.width, img.height)
+        try:
+            ann = validate_annotation(doc, img.width, img.height)
+        except ValueError as e:  # pydantic's ValidationError is one
+            raise DatasetError(f"label set {set_id}: image {img.id}'s document does not validate: {e}") from e
         if ann.unusable:
             continue
         path = Path(data_dir) / img.path

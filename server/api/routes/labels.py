@@ -40,7 +40,18 @@ from server.db.label_queries import (
     set_status,
     trial_frames,
 )
-from server.db.models import FrameRecord, Image, ImageStatus, Job, JobKind, LabelSet, SuggestionSource, Trial, User
+from server.db.models import (
+    FrameRecord,
+    Image,
+    ImageStatus,
+    Job,
+    JobKind,
+    LabelSet,
+    Role,
+    SuggestionSource,
+    Trial,
+    User,
+)
 from server.jobs import model_registry
 from server.vision import label_formats
 from server.vision.annotation import validate_annotation
@@ -472,6 +483,8 @@ async def suggest_set(
 ) -> dict[str, Any]:
     svc = services(request)
     await _get_set(s, set_id)
+    if replace_sim and not p.role.allows(Role.OPERATOR):
+        raise HTTPException(403, "replace_sim replaces the simulator's ground truth (training data): operator or above")
     refs = await model_registry.active_refs(svc.sm, svc.settings.data_dir)
     models = {r.value: ref.to_dict() for r, ref in refs.items()}
     if not ({"endpoints", "knots"} & set(models)):

@@ -64,7 +64,11 @@ def load_coco(path: Path, images_dir: Path | None = None) -> list[Sample]:
     out: list[Sample] = []
     for img in data["images"]:
         labels = imported.get(img["id"])
-        doc = (labels.annotation or labels.suggestion) if labels is not None else None
+        doc = None
+        if labels is not None:
+            # a model's own suggestion is never trained on; the simulator's truth and unmarked ones are
+            own = labels.suggestion_source == "model"
+            doc = labels.annotation or (None if own else labels.suggestion)
         if doc is None or doc.unusable:
             continue
         name = str(img["file_name"])
@@ -137,7 +141,8 @@ def warp(gray: np.ndarray, view: View, w: int, h: int) -> np.ndarray:
     s = float(np.sqrt(abs(np.linalg.det(m[:, :2]))))
     if s < 0.75:
         # warpAffine interpolates linearly, which drops a thin cable when shrinking: shrink by area first
-        small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        size = (max(1, round(gray.shape[1] * s)), max(1, round(gray.shape[0] * s)))
+        small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
         sx, sy = small.shape[1] / gray.shape[1], small.shape[0] / gray.shape[0]
         to_small = View(np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5]]))
         full = np.vstack([view.matrix, [0.0, 0.0, 1.0]])

@@ -45,6 +45,7 @@ class Progress:
     val: dict[str, Any] | None = None
     resumed_from_step: int | None = None  # where this run picked up a checkpoint, if it did
     seconds: float | None = None  # training time so far, across resumes
+    epoch_end: bool = False  # this report closes an epoch (``val`` is None when there is no validation set)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -79,6 +80,11 @@ def _train_cfg_dict(cfg: TrainConfig) -> dict[str, Any]:
     return asdict(cfg)
 
 
+def _resumable_cfg(d: dict[str, Any]) -> dict[str, Any]:
+    """The settings a resumed run must share with its checkpoint (it may train longer, or with more time)."""
+    return {k: v for k, v in d.items() if k not in ("epochs", "max_minutes", "threads")}
+
+
 class Trainer:
     """One training run of ``net`` on ``samples``, writing into ``out_dir``; ``run`` resumes a checkpoint left
     there by the same run (same network, seed and dataset)."""
@@ -97,7 +103,8 @@ class Trainer:
         self.decode = decode or DecodeConfig()
         self.meta = dict(meta or {})
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        samples = data.usable(samples, net.role)
+        # in id order: the units of an epoch index the training split, and the dataset hash ignores order
+        samples = sorted(data.usable(samples, net.role), key=lambda s: s.image_id)
         if not samples:
             what = "images with labelled pull points" if net.role is Role.PULLPOINTS else "labelled images"
             raise DatasetError(f"no {what} to train {net.role.value} on")
@@ -174,6 +181,8 @@ class Trainer:
         return sum(losses.values(), torch.zeros((), device=self.device))
 
     def _step(self, units: list[tuple[int, int]], epoch: int, position: int) -> float:
+        # torch's own draws (Mask R-CNN's samplers) follow the position too, so a resumed run repeats them
+        torch.manual_seed(int(np.random.default_rng([self.cfg.seed, epoch, position, 99]).integers(2**62)))
         self.models.train()
         self.optimizer.zero_grad(set_to_none=True)
         loss = torch.zeros((), device=self.device)
@@ -188,8 +197,11 @@ class Trainer:
         return float(loss.detach())
 
     # ------------------------------------------------------------------------------------------ checkpoint
-    def _state(self, epoch: int, position: int, step: int, history: list, best: dict | None, elapsed: float) -> dict:
+    def _state(
+        self, epoch: int, position: int, step: int, history: list, best: dict | None, elapsed: float, losses: list
+    ) -> dict:
         return {
+            "losses": losses,
             "net": self.net.to_dict(),
             "train": _train_cfg_dict(self.cfg),
             "dataset_hash": self.dataset_hash,
@@ -212,10 +224,12 @@ class Trainer:
             raise DatasetError(f"{path} trains another network ({ck.get('net')}); use a new output folder")
         if ck.get("dataset_hash") != self.dataset_hash:
             raise DatasetError(f"{path} was trained on another version of the data; use a new output folder")
-        if (ck.get("train") or {}).get("seed") != self.cfg.seed:
-            raise DatasetError(
-                f"{path} was trained with seed {(ck.get('train') or {}).get('seed')}; use a new output folder"
+        was, now = _resumable_cfg(ck.get("train") or {}), _resumable_cfg(_train_cfg_dict(self.cfg))
+        if was != now:
+            diff = ", ".join(
+                f"{k} {was.get(k)!r} (now {now.get(k)!r})" for k in sorted(now) if was.get(k) != now.get(k)
             )
+            raise DatasetError(f"{path} was trained with other settings: {diff}; use a new output folder")
         for m, st in zip(self.models, ck["states"], strict=True):
             m.load_state_dict(st)
         self.optimizer.load_state_dict(ck["optimizer"])
@@ -247,9 +261,11 @@ class Trainer:
             return elapsed0 + time.monotonic() - t0
 
         def checkpoint() -> None:
-            save_checkpoint(self.out_dir / CHECKPOINT, self._state(epoch, position, step, history, best, elapsed()))
+            save_checkpoint(
+                self.out_dir / CHECKPOINT, self._state(epoch, position, step, history, best, elapsed(), losses)
+            )
 
-        losses: list[float] = []
+        losses: list[float] = list(ck.get("losses") or []) if ck else []
         while epoch < self.cfg.epochs:
             order = np.random.default_rng([self.cfg.seed, epoch]).permutation(len(self.units))
             units = [self.units[i] for i in order]
@@ -279,7 +295,7 @@ class Trainer:
                 {"epoch": epoch, "step": step, "loss": mean_loss, "val": val, "seconds": round(elapsed(), 2)}
             )
             score = evaluation.headline(self.net.role, val) if val else 0.0
-            if best is None or score > best["score"] or not self.val_set:
+            if best is None or score >= best["score"] or not self.val_set:  # a tie goes to the later epoch
                 best = {
                     "score": score,
                     "epoch": epoch,
@@ -289,7 +305,9 @@ class Trainer:
             checkpoint()
             last_ck = time.monotonic()
             if on_progress:
-                on_progress(Progress(epoch, self.cfg.epochs, step, total, mean_loss, val, resumed_from, elapsed()))
+                on_progress(
+                    Progress(epoch, self.cfg.epochs, step, total, mean_loss, val, resumed_from, elapsed(), True)
+                )
         if status != "finished":
             checkpoint()
         model_path = sha = None

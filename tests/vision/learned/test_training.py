@@ -73,3 +73,34 @@ def test_nothing_to_learn_is_refused_by_name(tmp_path: Path) -> None:
         Trainer(tiny(Role.ENDPOINTS), cfg(), [], tmp_path)
     with pytest.raises(ValueError, match="cannot detect knots"):
         NetConfig(Role.KNOTS, Arch.FCN_RESNET50)
+
+
+def test_a_checkpoint_with_other_settings_is_not_resumed_and_epochs_end_without_validation(tmp_path: Path) -> None:
+    ends = []
+    result = Trainer(tiny(Role.ENDPOINTS), cfg(epochs=2, val_fraction=0.0), samples(6), tmp_path).run(
+        on_progress=lambda p: p.epoch_end and ends.append((p.epoch, p.val))
+    )
+    assert ends == [(1, None), (2, None)] and result.n_val == 0 and result.model_path is not None
+    with pytest.raises(DatasetError, match=r"other settings: .*val_fraction 0.0 \(now 0.2\)"):
+        Trainer(tiny(Role.ENDPOINTS), cfg(epochs=3), samples(6), tmp_path).run()
+    more = Trainer(tiny(Role.ENDPOINTS), cfg(epochs=3, val_fraction=0.0, threads=2), samples(6), tmp_path).run()
+    assert more.resumed_from_step == result.step and more.epochs_done == 3  # more epochs and threads are fine
+
+
+def test_a_models_own_suggestions_are_not_trained_on(tmp_path: Path) -> None:
+    import json
+
+    import cv2
+
+    from server.vision.label_formats import LabelledImage, to_coco
+    from server.vision.learned.data import load_coco
+
+    images = []
+    for s in samples(3):
+        cv2.imwrite(str(tmp_path / f"{s.image_id}.png"), s.gray)
+        images.append(LabelledImage(s.image_id, 160, 120, suggestion=s.annotation.to_doc()))
+    coco = to_coco("set", images, suggestions=True)
+    for i, img in enumerate(coco["images"]):
+        img["sgtm"]["suggestion_source"] = "model" if i < 2 else "sim"
+    (tmp_path / "coco.json").write_text(json.dumps(coco))
+    assert [s.image_id for s in load_coco(tmp_path / "coco.json")] == [2]
