@@ -8,8 +8,9 @@ import asyncio
 import contextlib
 import multiprocessing as mp
 import os
+import signal
 import threading
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -28,6 +29,26 @@ def watch_parent(cancel: Any, on_cancel: Callable[[], object]) -> None:
         on_cancel()
 
     threading.Thread(target=watch, daemon=True, name="cancel-watch").start()
+
+
+@contextlib.contextmanager
+def child_work(conn: Connection, cancel: Any, nice: int) -> Iterator[threading.Event]:
+    """In the child, around its work: Ctrl-C is left to the parent, the priority lowered by ``nice``, and the
+    event yielded is set when the parent cancels. A failure is reported to the parent, a broken pipe (the parent
+    is gone) ends the process, and the pipe is closed at the end."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if nice:
+        os.nice(nice)
+    stop = threading.Event()
+    watch_parent(cancel, stop.set)
+    try:
+        yield stop
+    except BrokenPipeError:
+        os._exit(3)
+    except BaseException as e:  # reported to the parent, which marks the job failed with this message
+        report_error(conn, e)
+    finally:
+        conn.close()
 
 
 class ChildProcess:

@@ -7,8 +7,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import signal
-import threading
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -18,21 +16,16 @@ from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
 
 from server.config import Settings
 from server.db.models import Image, JobStatus, LabelSet, SuggestionSource
-from server.jobs.child_process import ChildProcess, report_error, supervise, watch_parent
+from server.jobs.child_process import ChildProcess, child_work, supervise
 from server.vision.annotation import from_sim_labels
 
 
 def _child(items: list[dict[str, Any]], out_dir: str, nice: int, conn: Connection, cancel: Any) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(nice)
-    stop = threading.Event()
-    watch_parent(cancel, stop.set)
-    from server.sim import png
-    from server.sim.label_frames import FramePlan, render
-    from server.sim.render import Renderer
+    with child_work(conn, cancel, nice) as stop:
+        from server.sim import png
+        from server.sim.label_frames import FramePlan, render
+        from server.sim.render import Renderer
 
-    try:
         renderer = Renderer()
         for d in items:
             if stop.is_set():
@@ -45,12 +38,6 @@ def _child(items: list[dict[str, Any]], out_dir: str, nice: int, conn: Connectio
             os.replace(tmp, path)
             h, w = gray.shape
             conn.send(("image", {"index": item.index, "file": path.name, "width": w, "height": h, "labels": truth}))
-    except BrokenPipeError:
-        os._exit(3)
-    except BaseException as e:
-        report_error(conn, e)
-    finally:
-        conn.close()
 
 
 async def _generated(s: AsyncSession, set_id: int) -> set[int]:

@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import os
-import signal
-import threading
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -19,7 +16,7 @@ from sqlalchemy.ext.asyncio import async_sessionmaker
 
 from server.config import Settings
 from server.db.models import Image, JobStatus, SuggestionSource
-from server.jobs.child_process import ChildProcess, report_error, supervise, watch_parent
+from server.jobs.child_process import ChildProcess, child_work, supervise
 
 log = logging.getLogger("sgtm.jobs")
 
@@ -54,12 +51,7 @@ def suggestion(gray: Any, nets: dict[str, Any], decode: Any) -> dict[str, Any]:
 
 
 def _child(items: list[tuple[int, str]], models: dict[str, dict], nice: int, conn: Connection, cancel: Any) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(nice)
-    stop = threading.Event()
-    watch_parent(cancel, stop.set)
-    try:
+    with child_work(conn, cancel, nice) as stop:
         import cv2
 
         from server.vision.learned.config import DecodeConfig
@@ -78,12 +70,6 @@ def _child(items: list[tuple[int, str]], models: dict[str, dict], nice: int, con
                 conn.send(("skipped", {"image_id": image_id, "reason": f"{path} is missing or unreadable"}))
                 continue
             conn.send(("suggestion", {"image_id": image_id, "doc": suggestion(gray, nets, decode)}))
-    except BrokenPipeError:
-        os._exit(3)
-    except BaseException as e:
-        report_error(conn, e)
-    finally:
-        conn.close()
 
 
 async def run_suggestions(

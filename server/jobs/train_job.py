@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
-import signal
-import threading
 import time
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -21,7 +18,7 @@ from sqlalchemy.ext.asyncio import async_sessionmaker
 from server.config import Settings
 from server.db.models import Image, JobStatus, ModelEntry, ModelSource, SuggestionSource, TrainingRun
 from server.jobs.bus import EventBus
-from server.jobs.child_process import ChildProcess, report_error, supervise, watch_parent
+from server.jobs.child_process import ChildProcess, child_work, supervise
 from server.vision.label_formats import LabelledImage, to_coco
 
 SNAPSHOT = "dataset.json"
@@ -38,12 +35,7 @@ def bus_key(run_id: int) -> int:
 
 
 def _child(params: dict[str, Any], folder: str, nice: int, conn: Connection, cancel: Any) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(nice)
-    stop = threading.Event()
-    watch_parent(cancel, stop.set)
-    try:
+    with child_work(conn, cancel, nice) as stop:
         from server.vision.learned.config import Arch, NetConfig, Role, TrainConfig
         from server.vision.learned.data import load_coco
         from server.vision.learned.training import Trainer
@@ -74,12 +66,6 @@ def _child(params: dict[str, Any], folder: str, nice: int, conn: Connection, can
 
         result = trainer.run(on_progress=progress, should_stop=stop.is_set)
         conn.send(("done", result.to_dict()))
-    except BrokenPipeError:
-        os._exit(3)
-    except BaseException as e:
-        report_error(conn, e)
-    finally:
-        conn.close()
 
 
 async def write_snapshot(sm: async_sessionmaker, settings: Settings, run: TrainingRun) -> Path:

@@ -14,9 +14,9 @@ from sqlalchemy import func, or_, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
+from server.api.job_control import cancel
 from server.api.training_schemas import TrainingRunCreate, TrainingRunOut
 from server.db.models import Image, Job, JobKind, JobStatus, LabelSet, ModelEntry, SuggestionSource, TrainingRun, User
-from server.jobs import store
 from server.jobs.train_job import bus_key
 
 router = APIRouter(prefix="/training-runs", tags=["training"])
@@ -155,14 +155,7 @@ async def _stream(request: Request, run_id: int) -> AsyncIterator[bytes]:
 @router.post("/{run_id}/cancel", response_model=TrainingRunOut, summary="Stop a run (it keeps its checkpoint)")
 async def cancel_run(run_id: IdPath, request: Request, p: Operator, s: Db) -> TrainingRunOut:
     run = await _get(s, run_id)
-    if run.job.status.finished:
-        raise HTTPException(409, f"training run {run_id} already finished ({run.job.status.value})")
-    await store.request_cancel(s, run.job)
-    await s.commit()
-    runner = services(request).runner
-    if runner is not None:
-        runner.cancel_local(run.job_id)
-    s.expire_all()
+    await cancel(s, request, run.job, f"training run {run_id}")
     return await _out(s, await _get(s, run_id))
 
 

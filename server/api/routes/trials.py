@@ -14,11 +14,11 @@ from fastapi.sse import format_sse_event
 from sqlalchemy import select
 
 from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
+from server.api.job_control import cancel
 from server.api.schemas import MAX_INT, EventOut, FailureCreate, FailureOut, TrialCreate, TrialOut, TrialPage
 from server.api.trial_views import failure_out, get_trial, trial_out
 from server.db.models import EventRecord, FailureRecord, FailureSource, Job, Role, Trial, Verdict
 from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials
-from server.jobs import store
 from server.jobs.launch import new_trial, perception_models
 
 router = APIRouter(prefix="/trials", tags=["trials"])
@@ -86,14 +86,7 @@ async def read_trial(trial_id: IdPath, p: Viewer, s: Db) -> TrialOut:
 )
 async def cancel_trial(trial_id: IdPath, request: Request, p: Operator, s: Db) -> TrialOut:
     t = await get_trial(s, trial_id)
-    if t.job.status.finished:
-        raise HTTPException(409, f"trial {trial_id} already finished ({t.job.status.value})")
-    await store.request_cancel(s, t.job)
-    await s.commit()
-    runner = services(request).runner
-    if runner is not None:
-        runner.cancel_local(t.job_id)
-    s.expire_all()
+    await cancel(s, request, t.job, f"trial {trial_id}")
     t = await get_trial(s, trial_id)
     return trial_out(t, (await modes_for(s, [t.id]))[t.id])
 
