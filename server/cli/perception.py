@@ -94,6 +94,31 @@ def _bench_nets(args: argparse.Namespace) -> int:
     return print_figures(figures, nets.describe, args.json)
 
 
+def _bench_pullpoints(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from server.bench import pullpoints
+
+    sources = tuple(args.sources)
+    bar = None if args.json else tqdm(total=args.seeds * len(sources), desc="separations", file=sys.stderr)
+
+    def step(msg: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(msg)
+            bar.update(1)
+
+    try:
+        figures = pullpoints.run(
+            args.seeds, args.first_seed, tuple(args.knots), sources, models=model_refs(args.model), progress=step
+        )
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    finally:
+        if bar is not None:
+            bar.close()
+    return print_figures(figures, pullpoints.describe, args.json)
+
+
 def register(sub, bench) -> None:
     """The subcommands of this domain, under ``sgtm`` (``sub``) and ``sgtm bench`` (``bench``)."""
     bp = bench.add_parser("perception", help="detection precision/recall, stop-condition confusion, timings")
@@ -117,3 +142,15 @@ def register(sub, bench) -> None:
     pc.add_argument("--labels", action="store_true", help="print the ground truth (labels.json) instead")
     pc.add_argument("--json", action="store_true")
     pc.set_defaults(func=_perceive)
+    bpp = bench.add_parser(
+        "pullpoints", help="dual-cage separations of a loose knot from oracle, analytic and learned pull points"
+    )
+    bpp.add_argument("--seeds", type=int, default=8, help="start states, knot kinds in turn (default 8)")
+    bpp.add_argument("--first-seed", type=int, default=0)
+    bpp.add_argument("--knots", nargs="+", default=["overhand", "figure8"], choices=("overhand", "figure8"))
+    bpp.add_argument(
+        "--sources", nargs="+", default=["oracle", "analytic", "learned"], choices=("oracle", "analytic", "learned")
+    )
+    add_model_argument(bpp)
+    bpp.add_argument("--json", action="store_true")
+    bpp.set_defaults(func=_bench_pullpoints)

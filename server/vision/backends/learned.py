@@ -116,7 +116,15 @@ class LearnedPerception(PerceptionBackend):
                 out.append(KnotDetection(box, d.cls, d.score, ((0.0, 0.0), (0.0, 0.0))))
         return out
 
-    def _pull_points(self, frame: Frame, mask: np.ndarray, skel: np.ndarray, kn: list[KnotDetection]):
+    def pull_points_for(self, frame: Frame, kn: list[KnotDetection]) -> list[KnotDetection]:
+        """The knots with pull points from this backend's pull-point source (the network, or the analytic
+        method), whichever detector found the boxes: the pull-point benchmark's way in."""
+        mask, skel = self._skeleton(frame)
+        return self._pull_points(frame, mask, skel, kn)
+
+    def _pull_points(
+        self, frame: Frame, mask: np.ndarray, skel: np.ndarray, kn: list[KnotDetection]
+    ) -> list[KnotDetection]:
         if not kn:
             return kn
         if self.learned.pull_points == "analytic":
