@@ -4,6 +4,7 @@ trains. Paper values are marked "paper" (design/paper-and-anchors.md §3), the o
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -106,12 +107,23 @@ class TrainConfig:
     epochs: int = 30
     batch_size: int = 8
     lr: float = 1e-3  # ours: from random initialisation the code's 1e-4 is too slow for a CPU budget
+    # ours: the rate falls along a half cosine to ``lr_floor`` x ``lr`` over the run's steps, so a short CPU run
+    # ends on small, settling steps ("constant" keeps ``lr`` throughout, as the code did)
+    lr_schedule: str = "cosine"
+    lr_floor: float = 0.05
     weight_decay: float = 1e-4  # code
     seed: int = 0
     val_fraction: float = 0.2
     max_minutes: float | None = None
     threads: int | None = None  # torch intra-op threads; None keeps torch's choice
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def lr_at(self, step: int, total_steps: int) -> float:
+        """The learning rate of optimiser step ``step`` (0-based) of ``total_steps``."""
+        if self.lr_schedule == "constant" or total_steps <= 1:
+            return self.lr
+        u = min(max(step / (total_steps - 1), 0.0), 1.0)
+        return self.lr * (self.lr_floor + (1.0 - self.lr_floor) * 0.5 * (1.0 + math.cos(math.pi * u)))
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
@@ -120,6 +132,10 @@ class TrainConfig:
             raise ValueError("batch size must be at least 1")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError("the validation fraction must lie in [0, 1)")
+        if self.lr_schedule not in ("cosine", "constant"):
+            raise ValueError(f"unknown learning-rate schedule {self.lr_schedule!r}; choose cosine or constant")
+        if not 0.0 <= self.lr_floor <= 1.0:
+            raise ValueError("the learning-rate floor is a fraction of the rate, in [0, 1]")
         if self.max_minutes is not None and self.max_minutes <= 0:
             raise ValueError("--max-minutes must be positive")
 

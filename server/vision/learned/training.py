@@ -276,6 +276,8 @@ class Trainer:
                 if self.cfg.max_minutes is not None and elapsed() >= self.cfg.max_minutes * 60:
                     status = "time_limit"
                     break
+                for group in self.optimizer.param_groups:
+                    group["lr"] = self.cfg.lr_at(step, total)
                 loss = self._step(units[position : position + bs], epoch, position)
                 losses.append(loss)
                 position = min(position + bs, len(units))

@@ -27,7 +27,7 @@ def cfg(**kw) -> TrainConfig:
 
 @pytest.mark.parametrize("role", list(Role))
 def test_a_tiny_network_trains_and_its_loss_falls(tmp_path: Path, role: Role) -> None:
-    result = Trainer(tiny(role), cfg(), samples(16), tmp_path).run()
+    result = Trainer(tiny(role), cfg(lr_schedule="constant"), samples(16), tmp_path).run()
     losses = [h["loss"] for h in result.history]
     assert result.status == "finished" and result.epochs_done == 4 and result.step == result.total_steps
     assert losses[-1] < 0.7 * losses[0], losses
@@ -35,6 +35,16 @@ def test_a_tiny_network_trains_and_its_loss_falls(tmp_path: Path, role: Role) ->
     model = ModelFile.load(result.model_path, sha256=result.sha256)
     assert model.net == tiny(role) and model.meta["dataset_hash"] == result.dataset_hash
     assert model.meta["seed"] == 0 and model.meta["metrics"] == result.metrics
+
+
+def test_the_learning_rate_falls_along_a_half_cosine_to_its_floor() -> None:
+    c = TrainConfig(lr=1e-3, lr_floor=0.1)
+    assert c.lr_at(0, 11) == pytest.approx(1e-3)
+    assert c.lr_at(5, 11) == pytest.approx(1e-3 * (0.1 + 0.9 * 0.5))
+    assert c.lr_at(10, 11) == pytest.approx(1e-4)
+    assert TrainConfig(lr_schedule="constant").lr_at(7, 11) == TrainConfig().lr
+    with pytest.raises(ValueError, match="schedule"):
+        TrainConfig(lr_schedule="step")
 
 
 def test_training_stopped_midway_resumes_at_its_step_and_ends_where_an_unbroken_run_does(tmp_path: Path) -> None:
