@@ -99,6 +99,20 @@ def _import(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ship(args: argparse.Namespace) -> int:
+    from server.vision.learned.model_file import ModelFileError
+    from server.vision.learned.shipped import ship
+
+    if not args.file.is_file():
+        raise CliError(f"no such model file: {args.file}")
+    try:
+        entry = ship(args.file, args.data, args.command, args.note, args.folder)
+    except ModelFileError as e:
+        raise CliError(str(e)) from None
+    print(json.dumps(entry) if args.json else f"shipped {entry['file']} ({entry['role']}), card {entry['card']}")
+    return 0
+
+
 def register(sub, bench) -> None:
     p = sub.add_parser("models", help="the model registry").add_subparsers(dest="models_command", required=True)
     ls = p.add_parser("list", help="registered models, newest first (* active)")
@@ -121,3 +135,11 @@ def register(sub, bench) -> None:
     im.set_defaults(func=_import)
     for cmd in (ls, ac, ex, im):
         add_db_arguments(cmd)
+    sh = p.add_parser("ship", help="make a trained model the package's default for its role, with a model card")
+    sh.add_argument("file", type=Path)
+    sh.add_argument("--data", required=True, help="what it was trained on, for the card")
+    sh.add_argument("--command", required=True, help="the command that trained it, for the card")
+    sh.add_argument("--note", action="append", help="a line for the card's notes (repeatable)")
+    sh.add_argument("--folder", type=Path, help="default: the package's models/ folder")
+    sh.add_argument("--json", action="store_true")
+    sh.set_defaults(func=_ship)
