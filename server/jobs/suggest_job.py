@@ -21,8 +21,9 @@ from server.jobs.child_process import ChildProcess, child_work, supervise
 log = logging.getLogger("sgtm.jobs")
 
 
-def suggestion(gray: Any, nets: dict[str, Any], decode: Any) -> dict[str, Any]:
-    """The models' predictions on one gray image as a labelling document (checked against the image)."""
+def suggestion(gray: Any, nets: dict[str, Any], decode: dict[str, Any]) -> dict[str, Any]:
+    """The models' predictions on one gray image as a labelling document (checked against the image); ``decode``
+    holds each role's decoding, with its model's operating threshold."""
     from server.vision.annotation import validate_annotation
     from server.vision.learned import predict
 
@@ -31,12 +32,13 @@ def suggestion(gray: Any, nets: dict[str, Any], decode: Any) -> dict[str, Any]:
     eps = []
     if "endpoints" in nets:
         cfg, (model,) = nets["endpoints"]
-        eps = [{"x": clip(d.px[0], w), "y": clip(d.px[1], h)} for d in predict.endpoints(model, cfg, gray, decode)]
+        found = predict.endpoints(model, cfg, gray, decode["endpoints"])
+        eps = [{"x": clip(d.px[0], w), "y": clip(d.px[1], h)} for d in found]
     knots: list[dict[str, Any]] = []
     if "knots" in nets:
         cfg, (model,) = nets["knots"]
         boxes = []
-        for d in predict.knots(model, cfg, gray, decode):
+        for d in predict.knots(model, cfg, gray, decode["knots"]):
             x0, y0, x1, y1 = clip(d.box[0], w), clip(d.box[1], h), clip(d.box[2], w), clip(d.box[3], h)
             if x1 - x0 >= 1 and y1 - y0 >= 1:
                 boxes.append(((x0, y0, x1, y1), d.cls))
@@ -57,11 +59,11 @@ def _child(items: list[tuple[int, str]], models: dict[str, dict], nice: int, con
         from server.vision.learned.config import DecodeConfig
         from server.vision.learned.model_file import ModelFile
 
-        nets = {}
+        nets, decode = {}, {}
         for role, ref in models.items():
             mf = ModelFile.load(Path(ref["path"]), ref.get("sha256"))
             nets[role] = (mf.net, mf.networks())
-        decode = DecodeConfig()
+            decode[role] = mf.decode(DecodeConfig())
         for image_id, path in items:
             if stop.is_set():
                 break

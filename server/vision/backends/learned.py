@@ -33,6 +33,8 @@ class LearnedConfig:
     knots: Literal["learned", "classical"] = "learned"
     pull_points: Literal["learned", "analytic"] = "learned"
     decode: DecodeConfig = field(default_factory=DecodeConfig)
+    # a model's own operating threshold (chosen on its validation images when it was trained) over ``decode``'s
+    model_thresholds: bool = True
     device: str | None = None  # None: CUDA when present, else the CPU
     threads: int | None = None  # torch threads; None keeps torch's choice
 
@@ -69,6 +71,7 @@ class LearnedPerception(PerceptionBackend):
         refs = dict(models) if models is not None else shipped()
         self.models: dict[Role, ModelRef] = {}
         self._nets: dict[Role, tuple[Any, list[Any]]] = {}
+        self._decode: dict[Role, DecodeConfig] = {}
         for role in self.learned.roles():
             ref = refs.get(role)
             if ref is None:
@@ -81,6 +84,8 @@ class LearnedPerception(PerceptionBackend):
                 raise ValueError(f"{ref.path} holds a model for {mf.net.role.value}, not for {role.value}")
             self.models[role] = ref
             self._nets[role] = (mf.net, mf.networks(device))
+            base = self.learned.decode
+            self._decode[role] = mf.decode(base) if self.learned.model_thresholds else base
 
     def describe(self) -> dict[str, Any]:
         """The models in use, for a trial's record."""
@@ -96,7 +101,7 @@ class LearnedPerception(PerceptionBackend):
         net, (model,) = self._nets[Role.ENDPOINTS]
         out = []
         h, w = frame.shape
-        for d in predict.endpoints(model, net, frame.gray, self.learned.decode):
+        for d in predict.endpoints(model, net, frame.gray, self._decode[Role.ENDPOINTS]):
             u, v = min(max(round(d.px[0]), 0), w - 1), min(max(round(d.px[1]), 0), h - 1)
             p = endpoint_detector.cable_point(frame, mask, v, u, self.cfg.endpoints.depth_window_px)
             point = (float(p[0]), float(p[1]), float(p[2])) if p is not None else None
@@ -109,7 +114,7 @@ class LearnedPerception(PerceptionBackend):
         net, (model,) = self._nets[Role.KNOTS]
         h, w = frame.shape
         out = []
-        for d in predict.knots(model, net, frame.gray, self.learned.decode):
+        for d in predict.knots(model, net, frame.gray, self._decode[Role.KNOTS]):
             x0, y0, x1, y1 = d.box
             box = (max(0.0, x0), max(0.0, y0), min(w - 1.0, x1), min(h - 1.0, y1))
             if box[2] - box[0] >= 2 and box[3] - box[1] >= 2:

@@ -23,15 +23,42 @@ def _r(v: float | None) -> float | None:
     return None if v is None else round(float(v), 4)
 
 
+EndpointPredictions = list[tuple[list[Keypoint], list[Keypoint]]]  # per image: (scored predictions, truth)
+KnotPredictions = list[tuple[list[Any], list[tuple[tuple[float, float, float, float], int]]]]
+#: ours: the operating thresholds tried on the validation images when a run ends (its best F1 is kept)
+THRESHOLD_GRID: tuple[float, ...] = tuple(round(0.1 + 0.05 * i, 2) for i in range(17))
+
+
+def endpoint_predictions(
+    models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample], dec: DecodeConfig, threshold: float
+) -> EndpointPredictions:
+    low = replace(dec, endpoint_threshold=threshold)
+    out = []
+    for s in val:
+        pred = [Keypoint(p.px, p.score) for p in predict.endpoints(models[0], cfg, s.gray, low)]
+        truth = [Keypoint((e.x, e.y), 1.0) for e in s.annotation.endpoints if e.visible]
+        out.append((pred, truth))
+    return out
+
+
+def endpoint_scores(preds: EndpointPredictions, threshold: float, dec: DecodeConfig) -> dict[str, Any]:
+    c = Counts()
+    for pred, truth in preds:
+        c.add(*match_endpoints([p for p in pred if p.score >= threshold], truth, dec.endpoint_match_px))
+    return {
+        "precision": _r(c.precision),
+        "recall": _r(c.recall),
+        "f1": _r(_f1(c)),
+        "threshold": threshold,
+        **c.to_dict(),
+    }
+
+
 def endpoint_metrics(
     models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample], dec: DecodeConfig
 ) -> dict[str, Any]:
-    c = Counts()
-    for s in val:
-        pred = [Keypoint(p.px, p.score) for p in predict.endpoints(models[0], cfg, s.gray, dec)]
-        truth = [Keypoint((e.x, e.y), 1.0) for e in s.annotation.endpoints if e.visible]
-        c.add(*match_endpoints(pred, truth, dec.endpoint_match_px))
-    return {"precision": _r(c.precision), "recall": _r(c.recall), "f1": _r(_f1(c)), **c.to_dict()}
+    preds = endpoint_predictions(models, cfg, val, dec, dec.endpoint_threshold)
+    return endpoint_scores(preds, dec.endpoint_threshold, dec)
 
 
 def _f1(c: Counts) -> float:
@@ -54,19 +81,28 @@ def average_precision(scored_hits: list[tuple[float, bool]], n_truth: int) -> fl
     return float(np.sum((r[1:] - r[:-1]) * p[1:]))
 
 
-def knot_metrics(
+def knot_predictions(
     models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample], dec: DecodeConfig
-) -> dict[str, Any]:
-    """AP50 per class (averaged over the classes present) from detections at any score; precision, recall and
-    class accuracy of matched boxes at the operating threshold."""
+) -> KnotPredictions:
+    """Each image's detections at any score (down to 0.01), with its labelled boxes and class indices."""
     low = replace(dec, knot_threshold=0.01, max_detections=32)
+    return [
+        (
+            predict.knots(models[0], cfg, s.gray, low),
+            [(k.box, knot_class_index(k.cls.value)) for k in s.annotation.knots],
+        )
+        for s in val
+    ]
+
+
+def knot_scores(preds: KnotPredictions, threshold: float) -> dict[str, Any]:
+    """AP50 per class (averaged over the classes present) from detections at any score; precision, recall and
+    class accuracy of matched boxes at ``threshold``."""
     per_class: dict[int, list[tuple[float, bool]]] = {i: [] for i in range(len(KNOT_CLASSES))}
     n_truth = dict.fromkeys(per_class, 0)
     c = Counts()
     right_class = matched = 0
-    for s in val:
-        dets = predict.knots(models[0], cfg, s.gray, low)
-        truth = [(k.box, knot_class_index(k.cls.value)) for k in s.annotation.knots]
+    for dets, truth in preds:
         for _, cl in truth:
             n_truth[cl] += 1
         for cl in per_class:
@@ -79,7 +115,7 @@ def knot_metrics(
                 if best_j is not None:
                     used.add(best_j)
                 per_class[cl].append((d.score, best_j is not None))
-        op = [KnotDetection(d.box, d.cls, d.score, NO_PULLS) for d in dets if d.score >= dec.knot_threshold]
+        op = [KnotDetection(d.box, d.cls, d.score, NO_PULLS) for d in dets if d.score >= threshold]
         gt = [KnotDetection(b, KNOT_CLASSES[tc], 1.0, NO_PULLS) for b, tc in truth]
         c.add(*match_knots(op, gt))
         for o in op:
@@ -96,10 +132,17 @@ def knot_metrics(
         "ap50": _r(float(np.mean(aps))) if aps else None,
         "precision": _r(c.precision),
         "recall": _r(c.recall),
+        "f1": _r(_f1(c)),
         "class_accuracy": _r(right_class / matched) if matched else None,
-        "threshold": dec.knot_threshold,
+        "threshold": threshold,
         **c.to_dict(),
     }
+
+
+def knot_metrics(
+    models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample], dec: DecodeConfig
+) -> dict[str, Any]:
+    return knot_scores(knot_predictions(models, cfg, val, dec), dec.knot_threshold)
 
 
 def pull_metrics(
@@ -130,6 +173,26 @@ def evaluate(models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample],
     if cfg.role is Role.KNOTS:
         return knot_metrics(models, cfg, val, dec)
     return pull_metrics(models, cfg, val, dec)
+
+
+def operating_point(
+    models: Sequence[nn.Module], cfg: NetConfig, val: Sequence[Sample], dec: DecodeConfig
+) -> tuple[float, dict[str, Any]] | None:
+    """The detection threshold of ``THRESHOLD_GRID`` with the best F1 on the validation images (a tie goes to the
+    lower, more recall), and the metrics there; None for the pull points, which have no threshold."""
+    for m in models:
+        m.eval()
+    scores: list[dict[str, Any]]
+    if cfg.role is Role.ENDPOINTS:
+        preds = endpoint_predictions(models, cfg, val, dec, THRESHOLD_GRID[0])
+        scores = [endpoint_scores(preds, th, dec) for th in THRESHOLD_GRID]
+    elif cfg.role is Role.KNOTS:
+        kpreds = knot_predictions(models, cfg, val, dec)
+        scores = [knot_scores(kpreds, th) for th in THRESHOLD_GRID]
+    else:
+        return None
+    best = max(scores, key=lambda m: (m["f1"] or 0.0, -m["threshold"]))
+    return float(best["threshold"]), best
 
 
 def headline(role: Role, metrics: dict[str, Any]) -> float:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from server.vision.learned import nets
-from server.vision.learned.config import NetConfig
+from server.vision.learned.config import DecodeConfig, NetConfig, Role
 
 MODEL_FORMAT = "sgtm-model/1"
 CHECKPOINT_FORMAT = "sgtm-checkpoint/1"
@@ -89,6 +89,17 @@ class ModelFile:
         if len(states) != nets.stages(net):
             raise ModelFileError(f"{path}: {len(states)} stage(s) of weights, {net.arch.value} has {nets.stages(net)}")
         return cls(net, states, dict(obj.get("meta") or {}))
+
+    def decode(self, base: DecodeConfig) -> DecodeConfig:
+        """``base`` with this model's operating threshold (chosen on its validation images) for its role."""
+        th = self.meta.get("threshold")
+        if th is None:
+            return base
+        if self.net.role is Role.ENDPOINTS:
+            return replace(base, endpoint_threshold=float(th))
+        if self.net.role is Role.KNOTS:
+            return replace(base, knot_threshold=float(th))
+        return base
 
     def networks(self, device: str = "cpu") -> list[nn.Module]:
         """The networks with these weights, in eval mode."""

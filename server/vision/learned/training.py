@@ -314,6 +314,15 @@ class Trainer:
             checkpoint()
         model_path = sha = None
         if best is not None:
+            threshold = None
+            # the operating threshold, chosen on the validation images with the best weights (not on a cancel,
+            # which should stop at once: that model decodes at the default threshold)
+            if self.val_set and status != "cancelled":
+                for m, st in zip(self.models, best["states"], strict=True):
+                    m.load_state_dict(st)
+                point = evaluation.operating_point(list(self.models), self.net, self.val_set, self.decode)
+                if point is not None:
+                    threshold, best = point[0], {**best, "metrics": point[1]}
             model_path = self.out_dir / MODEL
             meta = {
                 **self.meta,
@@ -322,6 +331,7 @@ class Trainer:
                 "train": _train_cfg_dict(self.cfg),
                 "code": code_version(),
                 "metrics": best["metrics"],
+                "threshold": threshold,
                 "best_epoch": best["epoch"],
                 "epochs": epoch,
                 "steps": step,

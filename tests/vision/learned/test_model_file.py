@@ -58,3 +58,13 @@ def test_a_corrupt_or_foreign_file_is_refused(tmp_path: Path) -> None:
         ModelFile.load(path)
     with pytest.raises(ModelFileError, match="no such file"):
         ModelFile.load(tmp_path / "missing.pt")
+
+
+def test_a_model_decodes_at_its_own_operating_threshold_for_its_role_only() -> None:
+    base = DecodeConfig()
+    knots = ModelFile(NetConfig.default(Role.KNOTS), [], {"threshold": 0.55})
+    assert knots.decode(base).knot_threshold == 0.55
+    assert knots.decode(base).endpoint_threshold == base.endpoint_threshold
+    ends = ModelFile(NetConfig.default(Role.ENDPOINTS), [], {"threshold": 0.4})
+    assert ends.decode(base).endpoint_threshold == 0.4 and ends.decode(base).knot_threshold == base.knot_threshold
+    assert ModelFile(NetConfig.default(Role.ENDPOINTS), [], {}).decode(base) == base  # older files: the default

@@ -11,6 +11,7 @@ import torch
 
 from server.vision.learned.config import Arch, NetConfig, Role, TrainConfig
 from server.vision.learned.data import DatasetError
+from server.vision.learned.evaluation import THRESHOLD_GRID
 from server.vision.learned.model_file import CHECKPOINT_FORMAT, ModelFile, load_checkpoint
 from server.vision.learned.training import CHECKPOINT, Trainer
 from tests.vision.learned.synthetic import samples
@@ -35,6 +36,10 @@ def test_a_tiny_network_trains_and_its_loss_falls(tmp_path: Path, role: Role) ->
     model = ModelFile.load(result.model_path, sha256=result.sha256)
     assert model.net == tiny(role) and model.meta["dataset_hash"] == result.dataset_hash
     assert model.meta["seed"] == 0 and model.meta["metrics"] == result.metrics
+    if role is Role.PULLPOINTS:
+        assert model.meta["threshold"] is None
+    else:  # chosen on the validation images, and the metrics are the ones there
+        assert model.meta["threshold"] in THRESHOLD_GRID and result.metrics["threshold"] == model.meta["threshold"]
 
 
 def test_the_learning_rate_falls_along_a_half_cosine_to_its_floor() -> None:
