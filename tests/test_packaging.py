@@ -3,6 +3,7 @@ serves the dashboard's pages and static files."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -11,6 +12,7 @@ from pathlib import Path
 import httpx
 
 from server.testing.live_server import start
+from server.vision.learned.model_file import sha256_of
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -34,7 +36,12 @@ def test_a_wheel_install_serves_the_dashboard(tmp_path: Path) -> None:
     ).stdout.strip()
     assert Path(where).is_relative_to(site)
 
-    server = start(tmp_path / "data", workers=1, env={**env, "SGTM_VIEWER": "false"}, cwd=tmp_path)
+    shipped = json.loads((REPO / "server" / "models" / "manifest.json").read_text())["models"]
+    for e in shipped:  # each shipped model is in the wheel, byte for byte
+        assert sha256_of(site / "server" / "models" / e["file"]) == e["sha256"], e["file"]
+
+    env = {**env, "SGTM_VIEWER": "false", "SGTM_SHIPPED_MODELS": "true"}
+    server = start(tmp_path / "data", workers=1, env=env, cwd=tmp_path)
     try:
         with httpx.Client(base_url=server.url, timeout=30) as c:
             login = c.get("/login")
@@ -43,5 +50,10 @@ def test_a_wheel_install_serves_the_dashboard(tmp_path: Path) -> None:
                 r = c.get(path)
                 assert r.status_code == 200 and len(r.content) > 100, path
             assert c.get("/trials", follow_redirects=False).status_code in (302, 303)  # pages still need a login
+        with httpx.Client(base_url=server.url, timeout=30, headers=server.token()) as c:
+            models = c.get("/api/models").json()  # the shipped models entered the registry on first start
+            assert sorted((m["role"], m["sha256"], m["active"]) for m in models) == sorted(
+                (e["role"], e["sha256"], True) for e in shipped
+            )
     finally:
         server.stop()

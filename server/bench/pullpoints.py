@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from server.jobs.composition import perception_for
+from server.robot.faults import RobotFault
 from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot
 from server.sgtm.config import SGTMConfig
 from server.sgtm.context import TrialContext
@@ -81,6 +82,8 @@ async def _separate(case: PullCase, source: LearnedPerception | None) -> dict[st
             status = out.status.value
         except NoGrasp as e:
             status = "refused: " + str(e)[:80]
+        except RobotFault as e:  # the motion stopped on a fault, as a trial's would: scored, not fatal
+            status = f"fault: {type(e).__name__}"
         untied = bool(topology.analyze(state.world.cable_points()).untangled)
         return {
             "seed": case.seed,
@@ -128,6 +131,7 @@ def run(
             "n": len(scored),
             "force_stops": sum(r["status"] == "force_stop" for r in scored),
             "refused": sum(r["status"].startswith("refused") for r in scored),
+            "faults": sum(r["status"].startswith("fault") for r in scored),
             "median_error_px": round(float(np.median(errs)), 1) if errs else None,
         }
     return {"seeds": seeds, "first_seed": first_seed, "knots": list(knots), "summary": summary, "trials": results}
@@ -139,6 +143,7 @@ def describe(fig: dict[str, Any]) -> list[str]:
     for s, v in fig["summary"].items():
         err = "" if s == "oracle" else f", pull points {v['median_error_px']} px from the oracle's (median)"
         lines.append(
-            f"  {s:9s} untied {v['untied']}/{v['n']}  force stops {v['force_stops']}  refused {v['refused']}{err}"
+            f"  {s:9s} untied {v['untied']}/{v['n']}  force stops {v['force_stops']}  refused {v['refused']}"
+            f"  faults {v['faults']}{err}"
         )
     return lines

@@ -87,7 +87,13 @@ def start(
     ]
     if database_url:
         cmd += ["--database-url", database_url]
-    full_env = {**os.environ, "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD, "SGTM_HEARTBEAT_S": "1", **(env or {})}
+    full_env = {
+        **os.environ,
+        "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD,
+        "SGTM_HEARTBEAT_S": "1",
+        "SGTM_SHIPPED_MODELS": "false",  # copying the shipped models into every test's registry is slow
+        **(env or {}),
+    }
     fh = open(log, "ab")  # noqa: SIM115 - the process owns it
     proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=full_env, cwd=cwd)
     url = f"http://127.0.0.1:{port}"
