@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 from server.cli.arguments import add_model_argument, model_refs
-from server.cli.output import CliError, print_figures
+from server.cli.output import CliError, print_figures, step_bar
 
 
 def _perceive(args: argparse.Namespace) -> int:
@@ -50,72 +49,31 @@ def _perceive(args: argparse.Namespace) -> int:
 
 
 def _bench_perception(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from server.bench import perception
 
-    total = args.n + 4 * args.views
-    bar = None if args.json else tqdm(total=total, desc="perception bench", unit="step", file=sys.stderr)
-
-    def step(msg: str) -> None:
-        if bar is not None:
-            bar.set_postfix_str(msg)
-            bar.update(1)
-
-    try:
+    with step_bar(not args.json, "perception bench", args.n + 4 * args.views) as step:
         figures = perception.run(
             args.n, args.seed, args.backend, args.views, progress=step, models=model_refs(args.model)
         )
-    except ValueError as e:
-        raise CliError(str(e)) from e
-    finally:
-        if bar is not None:
-            bar.close()
     return print_figures(figures, perception.describe, args.json)
 
 
 def _bench_nets(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from server.bench import nets
 
-    bar = None if args.json else tqdm(desc="networks", unit="net", file=sys.stderr)
-
-    def step(msg: str) -> None:
-        if bar is not None:
-            bar.set_postfix_str(msg)
-            bar.update(1)
-
-    try:
+    with step_bar(not args.json, "networks", unit="net") as step:
         figures = nets.run(args.repeats, args.threads, progress=step)
-    finally:
-        if bar is not None:
-            bar.close()
     return print_figures(figures, nets.describe, args.json)
 
 
 def _bench_pullpoints(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from server.bench import pullpoints
 
     sources = tuple(args.sources)
-    bar = None if args.json else tqdm(total=args.seeds * len(sources), desc="separations", file=sys.stderr)
-
-    def step(msg: str) -> None:
-        if bar is not None:
-            bar.set_postfix_str(msg)
-            bar.update(1)
-
-    try:
+    with step_bar(not args.json, "separations", args.seeds * len(sources), unit="run") as step:
         figures = pullpoints.run(
             args.seeds, args.first_seed, tuple(args.knots), sources, models=model_refs(args.model), progress=step
         )
-    except ValueError as e:
-        raise CliError(str(e)) from e
-    finally:
-        if bar is not None:
-            bar.close()
     return print_figures(figures, pullpoints.describe, args.json)
 
 

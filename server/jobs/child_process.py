@@ -32,15 +32,17 @@ def watch_parent(cancel: Any, on_cancel: Callable[[], object]) -> None:
 
 
 @contextlib.contextmanager
-def child_work(conn: Connection, cancel: Any, nice: int) -> Iterator[threading.Event]:
+def child_work(conn: Connection, cancel: Any, nice: int, watch: bool = True) -> Iterator[threading.Event]:
     """In the child, around its work: Ctrl-C is left to the parent, the priority lowered by ``nice``, and the
-    event yielded is set when the parent cancels. A failure is reported to the parent, a broken pipe (the parent
-    is gone) ends the process, and the pipe is closed at the end."""
+    event yielded is set when the parent cancels (``watch=False``: the work calls ``watch_parent`` itself, e.g.
+    from its event loop). A failure is reported to the parent, a broken pipe (the parent is gone) ends the
+    process, and the pipe is closed at the end."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if nice:
         os.nice(nice)
     stop = threading.Event()
-    watch_parent(cancel, stop.set)
+    if watch:
+        watch_parent(cancel, stop.set)
     try:
         yield stop
     except BrokenPipeError:

@@ -8,46 +8,34 @@ exits when its parent dies (so a killed service leaves no orphaned simulations).
 from __future__ import annotations
 
 import asyncio
-import os
-import signal
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from server.jobs.child_process import ChildProcess, report_error, watch_parent
+from server.jobs.child_process import ChildProcess, child_work, watch_parent
 
 # messages: ("event", event dict) | ("scene", 3-D view update) | ("error", text)
 
 
 def _child(spec: dict, out_dir: str, nice: int, scene: bool, conn: Connection, cancel: Any) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the service, which decides
-    if nice:
-        os.nice(nice)
+    with child_work(conn, cancel, nice, watch=False):  # Ctrl-C and the nice first, then the imports
+        from server.core import TrialSpec
+        from server.jobs.composition import TrialSinks, run_sim_trial
+        from server.jobs.launch import PERCEPTION_MODELS
 
-    from server.core import TrialSpec
-    from server.jobs.composition import TrialSinks, run_sim_trial
-    from server.jobs.launch import PERCEPTION_MODELS
+        async def main() -> None:
+            stop = asyncio.Event()
+            loop = asyncio.get_running_loop()
+            watch_parent(cancel, lambda: loop.call_soon_threadsafe(stop.set))  # the cancel reaches the trial's loop
+            sinks = TrialSinks(
+                record_to=Path(out_dir),
+                on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
+                on_scene=(lambda up: conn.send(("scene", up))) if scene else None,
+            )
+            models = spec.pop(PERCEPTION_MODELS, None)
+            await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop, models=models)
 
-    async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        watch_parent(cancel, lambda: loop.call_soon_threadsafe(stop.set))
-        sinks = TrialSinks(
-            record_to=Path(out_dir),
-            on_event=lambda ev: conn.send(("event", ev.model_dump(mode="json"))),
-            on_scene=(lambda up: conn.send(("scene", up))) if scene else None,
-        )
-        models = spec.pop(PERCEPTION_MODELS, None)
-        await run_sim_trial(TrialSpec(**spec), sinks, cancel=stop, models=models)
-
-    try:
         asyncio.run(main())
-    except BrokenPipeError:
-        os._exit(3)
-    except BaseException as e:  # reported to the parent, which marks the job failed with this message
-        report_error(conn, e)
-    finally:
-        conn.close()
 
 
 class TrialProcess(ChildProcess):

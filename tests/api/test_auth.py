@@ -116,14 +116,14 @@ async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp
     from server.config import Settings
 
     said: list[str] = []
-    app = create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False), announce=said.append)
+    # the shipped models' import is announced too; it has a test of its own
+    settings = Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False, shipped_models=False)
+    app = create_app(settings, announce=said.append)
     async with LifespanManager(app) as mgr:
         pw = said[0].split("password ")[1].split(" ")[0]
         async with httpx.AsyncClient(transport=httpx.ASGITransport(app=mgr.app), base_url="http://t") as c:
             assert (await c.post("/api/auth/login", json={"username": "admin", "password": pw})).status_code == 200
-    async with LifespanManager(
-        create_app(Settings(data_dir=tmp_path / "d", database_url=db_url, run_jobs=False), announce=said.append)
-    ):
+    async with LifespanManager(create_app(settings, announce=said.append)):
         assert len(said) == 2  # the second start announces the reset command, not a password
     assert len(said) == 2 and pw not in said[1] and "set-password" in said[1]  # never printed again
 
