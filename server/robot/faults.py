@@ -52,11 +52,28 @@ class ForceLimit(RobotFault):
 
 
 class ControllerError(RobotFault):
-    """The robot controller reported an error (elog code and title in the message)."""
+    """The robot controller reported an error: its event-log code (or RWS status code) and title."""
+
+    def __init__(self, message: str, code: int | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class MotionSupervision(ControllerError):
+    """The controller's motion supervision stopped the arm: an unexpected load, as in a collision."""
 
 
 class Disconnected(RobotFault):
     """The connection to the controller or camera was lost."""
+
+
+class CommunicationTimeout(Disconnected):
+    """A call to the controller or camera got no answer in time."""
+
+    def __init__(self, operation: str, timeout_s: float) -> None:
+        super().__init__(f"{operation}: no answer within {timeout_s:g} s")
+        self.operation = operation
+        self.timeout_s = timeout_s
 
 
 class SafetyStop(RobotFault):

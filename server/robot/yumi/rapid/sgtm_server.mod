@@ -1,0 +1,118 @@
+MODULE SGTM_Server
+    ! The SGTM command server: one copy runs in each motion task (T_ROB_L, T_ROB_R). The host writes a trajectory
+    ! or a gripper command into the mailbox below through Robot Web Services, then bumps cmd_seq; main runs it and
+    ! copies cmd_seq into ack_seq, with err_code 0 or the ERRNO that stopped it. Sequence numbers make the host's
+    ! retries safe: a command runs once per cmd_seq. If the host's heartbeat stops changing for heartbeat_timeout
+    ! seconds the arm stops and stays stopped until the host recovers it (RAPID stop, reset PP, start).
+    PERS num server_version:=1;
+    PERS num cmd_seq:=0;
+    PERS num ack_seq:=0;
+    PERS num cmd_kind:=0;
+    PERS num n_pts:=0;
+    PERS num err_code:=0;
+    PERS num grip_cmd:=0;
+    PERS num grip_mm:=0;
+    PERS num grip_force:=0;
+    PERS num host_heartbeat:=0;
+    PERS num heartbeat_timeout:=2;
+    PERS tooldata sgtm_tcp:=[TRUE,[[0,0,132.5],[1,0,0,0]],[0.262,[7.8,11.9,50.7],[1,0,0,0],0.00022,0.00024,0.00009]];
+    PERS tasks sgtm_tasks{2}:=[["T_ROB_L"],["T_ROB_R"]];
+    VAR jointtarget traj{64};
+    VAR speeddata spd{64};
+    VAR zonedata zn{64};
+    VAR syncident sgtm_sync_on;
+    VAR syncident sgtm_sync_off;
+    VAR intnum hb_int;
+    VAR num hb_seen:=0;
+    VAR clock hb_clock;
+
+    CONST num KIND_MOVE:=1;
+    CONST num KIND_SYNC_MOVE:=2;
+    CONST num KIND_GRIPPER:=3;
+    CONST num GRIP_OPEN:=0;
+    CONST num GRIP_CAGE:=1;
+    CONST num GRIP_PINCH:=2;
+    CONST num ERR_BAD_COMMAND:=-1;
+    CONST num ERR_HEARTBEAT:=-2;
+
+    PROC main()
+        IDelete hb_int;
+        CONNECT hb_int WITH sgtm_heartbeat;
+        ITimer 0.5,hb_int;
+        hb_seen:=host_heartbeat;
+        ClkReset hb_clock;
+        ClkStart hb_clock;
+        WHILE TRUE DO
+            WaitUntil cmd_seq<>ack_seq\PollRate:=0.01;
+            IF err_code<>ERR_HEARTBEAT THEN
+                err_code:=0;
+                TEST cmd_kind
+                CASE KIND_MOVE:
+                    sgtm_move;
+                CASE KIND_SYNC_MOVE:
+                    sgtm_sync_move;
+                CASE KIND_GRIPPER:
+                    sgtm_gripper;
+                DEFAULT:
+                    err_code:=ERR_BAD_COMMAND;
+                ENDTEST
+            ENDIF
+            ack_seq:=cmd_seq;
+        ENDWHILE
+    ENDPROC
+
+    PROC sgtm_move()
+        FOR i FROM 1 TO n_pts DO
+            MoveAbsJ traj{i},spd{i},zn{i},sgtm_tcp;
+        ENDFOR
+    ERROR
+        sgtm_fail ERRNO;
+        RETURN;
+    ENDPROC
+
+    PROC sgtm_sync_move()
+        SyncMoveOn sgtm_sync_on,sgtm_tasks;
+        FOR i FROM 1 TO n_pts DO
+            MoveAbsJ traj{i}\ID:=i,spd{i},zn{i},sgtm_tcp;
+        ENDFOR
+        SyncMoveOff sgtm_sync_off;
+    ERROR
+        sgtm_fail ERRNO;
+        SyncMoveUndo;
+        RETURN;
+    ENDPROC
+
+    PROC sgtm_gripper()
+        TEST grip_cmd
+        CASE GRIP_OPEN:
+            g_GripOut;
+        CASE GRIP_CAGE:
+            g_MoveTo grip_mm;
+        CASE GRIP_PINCH:
+            g_GripIn\holdForce:=grip_force;
+        DEFAULT:
+            err_code:=ERR_BAD_COMMAND;
+        ENDTEST
+    ERROR
+        sgtm_fail ERRNO;
+        RETURN;
+    ENDPROC
+
+    PROC sgtm_fail(num code)
+        err_code:=code;
+        StopMove;
+        ClearPath;
+        StartMove;
+    ENDPROC
+
+    TRAP sgtm_heartbeat
+        IF host_heartbeat<>hb_seen THEN
+            hb_seen:=host_heartbeat;
+            ClkReset hb_clock;
+            ClkStart hb_clock;
+        ELSEIF ClkRead(hb_clock)>heartbeat_timeout AND err_code<>ERR_HEARTBEAT THEN
+            err_code:=ERR_HEARTBEAT;
+            StopMove\Quick;
+        ENDIF
+    ENDTRAP
+ENDMODULE
