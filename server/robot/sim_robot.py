@@ -22,8 +22,8 @@ import numpy as np
 
 from server.core import Arm, Grip, MotionResult, Observation, Pose, RobotState
 from server.robot.faults import CameraFault, RobotFault
-from server.robot.sim_reach import ReachGate
 from server.robot.trajectory import MotionLimits, plan
+from server.robot.yumi.gate import ReachGate
 from server.sim import topology
 from server.sim.labels import scene_labels
 from server.sim.render import Capture, Renderer

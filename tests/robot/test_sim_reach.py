@@ -5,7 +5,8 @@ import pytest
 
 from server.core import Arm
 from server.robot.faults import RobotFault, Unreachable
-from server.robot.sim_reach import ReachGate
+from server.robot.sim_reach import gated_move
+from server.robot.yumi.gate import ReachGate
 from server.sim.world import World
 
 
@@ -15,7 +16,7 @@ def test_unreachable_target_raises_and_the_gripper_stays_put():
     before = world.gripper_pose(Arm.LEFT).copy()
     t0 = world.time
     with pytest.raises(Unreachable) as err:
-        gate.move(world, {Arm.LEFT: np.array([0.75, 0.1, 0.1])})
+        gated_move(gate, world, {Arm.LEFT: np.array([0.75, 0.1, 0.1])})
     assert err.value.failure_mode == "F"
     np.testing.assert_array_equal(world.gripper_pose(Arm.LEFT), before)
     assert world.time == t0
@@ -24,7 +25,9 @@ def test_unreachable_target_raises_and_the_gripper_stays_put():
 def test_reachable_move_runs_and_lands_on_target():
     world = World()
     gate = ReachGate()
-    report = gate.move(world, {Arm.LEFT: np.array([0.4, 0.25, 0.15, 0.3]), Arm.RIGHT: np.array([0.4, -0.25, 0.15])})
+    report = gated_move(
+        gate, world, {Arm.LEFT: np.array([0.4, 0.25, 0.15, 0.3]), Arm.RIGHT: np.array([0.4, -0.25, 0.15])}
+    )
     assert report.completed
     np.testing.assert_allclose(world.gripper_pose(Arm.LEFT)[:3], [0.4, 0.25, 0.15], atol=2e-3)
 
@@ -32,7 +35,7 @@ def test_reachable_move_runs_and_lands_on_target():
 def test_a_path_through_the_unreachable_region_is_refused_even_if_both_ends_are_fine():
     world = World()
     gate = ReachGate()
-    gate.move(world, {Arm.LEFT: np.array([0.3, 0.45, 0.1])})
+    gated_move(gate, world, {Arm.LEFT: np.array([0.3, 0.45, 0.1])})
     # The left arm cannot cross far to the right side of the body.
     with pytest.raises(RobotFault):
-        gate.move(world, {Arm.LEFT: np.array([0.3, -0.55, 0.1])})
+        gated_move(gate, world, {Arm.LEFT: np.array([0.3, -0.55, 0.1])})

@@ -1,0 +1,145 @@
+"""The YuMi driver behind ``BimanualRobot``, against the fake controller: gated motion, safety, faults, cancel."""
+
+import asyncio
+
+import numpy as np
+import pytest
+
+from server.core import Arm, Grip, Pose
+from server.robot.faults import MotionSupervision, SafetyStop, Unreachable
+from server.robot.loopback import serve
+from server.robot.protocols import BimanualRobot
+from server.robot.yumi.driver import YumiConfig, YumiRobot
+from server.robot.yumi.fake_rws import FakeRwsController, RapidServerEmulator
+from server.robot.yumi.kinematics import L_NICE_STATE, R_NICE_STATE
+from server.robot.yumi.literals import JointTarget
+from server.robot.yumi.mailbox import MailboxConfig
+from server.robot.yumi.rws import RwsConfig
+
+
+def _fake() -> tuple[FakeRwsController, RapidServerEmulator]:
+    controller = FakeRwsController()
+    controller.state.joints = {
+        "ROB_L": JointTarget.from_urdf(L_NICE_STATE),
+        "ROB_R": JointTarget.from_urdf(R_NICE_STATE),
+    }
+    return controller, RapidServerEmulator(controller, time_scale=0.0)
+
+
+def _cfg(url: str) -> YumiConfig:
+    return YumiConfig(
+        rws=RwsConfig(base_url=url, retry_backoff_s=0.001),
+        mailbox=MailboxConfig(poll_s=0.005, state_check_s=0.02, ack_margin_s=0.5),
+        heartbeat_s=0.02,
+    )
+
+
+@pytest.fixture
+async def rig():
+    controller, emulator = _fake()
+    async with serve(controller.app) as url, YumiRobot(_cfg(url)) as robot:
+        yield controller, emulator, robot
+        emulator.cancel_motions()
+
+
+async def test_it_is_a_bimanual_robot_and_connecting_installs_the_server_and_beats(rig):
+    controller, _, robot = rig
+    assert isinstance(robot, BimanualRobot)
+    assert controller.state.modules["T_ROB_L"] == {"SGTM_Server"}
+    await asyncio.sleep(0.1)
+    assert float(controller.state.symbols[("T_ROB_R", "SGTM_Server", "host_heartbeat")]) >= 2
+    state = await robot.state()
+    # the nice state's gripper base is at (0.5, 0.2, 0.256); the TCP is 132.5 mm below it
+    np.testing.assert_allclose(state.poses[Arm.LEFT].position, (0.5, 0.2, 0.256 - 0.1325), atol=0.01)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "fix"), [("opmode", "MANR", "AUTO"), ("ctrlstate", "motoroff", "FlexPendant")]
+)
+async def test_preflight_refuses_a_controller_not_ready_and_never_switches_motors_on(field, value, fix):
+    controller, _ = _fake()
+    setattr(controller.state, field, value)
+    async with serve(controller.app) as url:
+        robot = YumiRobot(_cfg(url))
+        with pytest.raises(SafetyStop, match=fix):
+            await robot.connect()
+        await robot.close()
+    assert not any(r.path == "/rw/panel/ctrlstate" and r.method == "POST" for r in controller.requests)
+
+
+async def test_a_gated_move_lands_where_asked(rig):
+    _controller, emulator, robot = rig
+    target = Pose.top_down((0.42, 0.18, 0.15), yaw=0.3)
+    result = await robot.move({Arm.LEFT: target}, speed=0.2)
+    assert result.completed and not result.stopped_by_force
+    assert emulator.commands == [("T_ROB_L", 1)]
+    np.testing.assert_allclose(result.final_poses[Arm.LEFT].position, target.position, atol=2e-3)
+    await robot.move({Arm.LEFT: Pose.top_down((0.40, 0.2, 0.12)), Arm.RIGHT: Pose.top_down((0.40, -0.2, 0.12))})
+    assert emulator.commands[1:] == [("T_ROB_L", 2), ("T_ROB_R", 2)] or emulator.commands[1:] == [
+        ("T_ROB_R", 2),
+        ("T_ROB_L", 2),
+    ]
+
+
+async def test_targets_outside_reach_box_or_speed_cap_are_refused_before_anything_is_sent(rig):
+    _, emulator, robot = rig
+    with pytest.raises(Unreachable, match="safety box"):
+        await robot.move({Arm.LEFT: Pose.top_down((0.70, 0.1, 0.1))})
+    with pytest.raises(Unreachable):
+        await robot.move({Arm.LEFT: Pose.top_down((0.3, -0.55, 0.1))})  # the left arm cannot cross that far
+    with pytest.raises(ValueError, match="cap"):
+        await robot.move({Arm.LEFT: Pose.top_down((0.4, 0.2, 0.15))}, speed=2.0)
+    assert emulator.commands == []
+    assert not robot.can_reach(Arm.LEFT, Pose.top_down((0.75, 0.1, 0.1)))
+    assert robot.can_reach(Arm.LEFT, Pose.top_down((0.4, 0.2, 0.15)))
+
+
+async def test_motion_supervision_is_the_force_limit_stop_or_a_fault(rig):
+    _, emulator, robot = rig
+    emulator.faults.supervision_after_s = 0.0
+    result = await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))}, force_limit=5.0)
+    assert result.stopped_by_force and not result.completed
+    emulator.faults.supervision_after_s = 0.0
+    with pytest.raises(MotionSupervision):
+        await robot.move({Arm.LEFT: Pose.top_down((0.44, 0.2, 0.15))})
+
+
+async def test_an_emergency_stop_is_a_safety_stop_and_reset_leaves_it_to_the_operator(rig):
+    controller, emulator, robot = rig
+    emulator.faults.estop_after_s = 0.0
+    with pytest.raises(SafetyStop, match="emergencystop"):
+        await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))})
+    with pytest.raises(SafetyStop, match="never restarts motors"):
+        await robot.reset()
+    assert controller.state.ctrlstate == "emergencystop"
+    assert not any(r.path == "/rw/panel/ctrlstate" and r.method == "POST" for r in controller.requests)
+
+
+async def test_cancelling_a_motion_sends_rapid_a_quick_stop(rig):
+    controller, emulator, robot = rig
+    emulator.time_scale = 5.0
+    task = asyncio.create_task(robot.move({Arm.LEFT: Pose.top_down((0.35, 0.3, 0.2))}, speed=0.1))
+    while not emulator.commands:
+        await asyncio.sleep(0.01)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    stops = [r for r in controller.requests if r.path == "/rw/rapid/execution" and r.query.get("action") == "stop"]
+    assert stops and stops[-1].form["stopmode"] == "qstop"
+    assert controller.state.execution == "stopped"
+
+
+async def test_grips_shake_and_recovery(rig):
+    controller, emulator, robot = rig
+    await robot.set_grip(Arm.RIGHT, Grip.PINCH)
+    assert emulator.grips["T_ROB_R"] == (2, 0.0, 20.0)
+    await robot.set_grip(Arm.RIGHT, Grip.CAGE)
+    assert emulator.grips["T_ROB_R"] == (1, 2.0, 0.0)
+    await robot.move({Arm.LEFT: Pose.top_down((0.35, 0.2, 0.35))})
+    shake = await robot.rotate_wrist(Arm.LEFT, amplitude_rad=1.0, cycles=3, frequency_hz=1.5, radius_m=0.05)
+    assert shake.detail["clamped"] and shake.detail["frequency_hz"] < 1.5
+    controller.state.execution = "stopped"
+    await robot.reset()
+    assert controller.state.execution == "running"
+    assert emulator.grips["T_ROB_L"][0] == 0 and emulator.grips["T_ROB_R"][0] == 0
+    np.testing.assert_allclose(controller.state.joints["ROB_L"].to_urdf(), L_NICE_STATE, atol=1e-5)
