@@ -115,6 +115,7 @@ class YumiRobot:
 
     async def connect(self) -> None:
         await self.preflight()
+        await self.mailbox.watch()
         self._t0 = time.monotonic()
         self._heartbeat = asyncio.create_task(self._beat())
 
@@ -124,6 +125,7 @@ class YumiRobot:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._heartbeat
             self._heartbeat = None
+        await self.mailbox.unwatch()
         await self.rws.close()
 
     async def _beat(self) -> None:

@@ -9,6 +9,7 @@ panel, RAPID execution, symbols, modules, the file service, IO and the event log
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import re
 import secrets
@@ -20,12 +21,14 @@ from urllib.parse import parse_qs
 from starlette.applications import Starlette
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
-from starlette.routing import Route
+from starlette.routing import Route, WebSocketRoute
+from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from server.robot.yumi.literals import JointTarget, format_value, parse_value
 from server.robot.yumi.rws import RWS_REALM
 
 SESSION_COOKIE = "-http-session-"
+SUBPROTOCOL = "robapi2_subscription"
 ABBCX_COOKIE = "ABBCX"
 # PERS and VAR data of a module (CONST cannot be written): name and initial literal, if any
 _DECLARATION = re.compile(r"^\s*(?:PERS|VAR)\s+\w+\s+(\w+)\s*(?:\{\d+\})?\s*(?::=\s*([^;]+))?;", re.MULTILINE)
@@ -82,6 +85,9 @@ class FakeRwsController:
         self._sessions: set[str] = set()
         self._fail_503 = 0
         self.delay_s = 0.0
+        self._subscriptions: dict[str, tuple[list[str], asyncio.Queue[str]]] = {}
+        self._sockets: dict[str, WebSocket] = {}
+        self.subscriptions_made = 0
         self.on_symbol_write: list[Callable[[str, str, str, str], None]] = []
         self.on_rapid_stop: list[Callable[[], None]] = []
         self.app = Starlette(
@@ -99,9 +105,27 @@ class FakeRwsController:
                 Route("/rw/elog/{domain:int}", self._elog, methods=["GET"]),
                 Route("/rw/mastership", self._mastership, methods=["POST"]),
                 Route("/fileservice/{path:path}", self._file, methods=["GET", "PUT", "DELETE"]),
+                Route("/subscription", self._subscribe, methods=["POST"]),
+                Route("/subscription/{sid}", self._unsubscribe, methods=["DELETE"]),
+                WebSocketRoute("/poll/{sid}", self._poll),
             ]
         )
         self.app.add_middleware(_AuthMiddleware, controller=self)
+
+    def set_symbol(self, task: str, module: str, name: str, literal: str) -> None:
+        """Change a RAPID variable as RAPID itself would, notifying its subscribers."""
+        self.state.symbols[(task, module, name)] = literal
+        resource = f"/rw/rapid/symbol/data/RAPID/{task}/{module}/{name};value"
+        for resources, queue in self._subscriptions.values():
+            if resource in resources:
+                queue.put_nowait(_value_event(resource, literal))
+
+    async def drop_websockets(self) -> None:
+        """Close every subscription socket from the controller's side, as a network blip would."""
+        for ws in list(self._sockets.values()):
+            with contextlib.suppress(RuntimeError):
+                await ws.close(code=1011)
+        self._sockets.clear()
 
     # ------------------------------------------------------------------ fault injection
     def fail_with_503(self, n: int) -> None:
@@ -339,7 +363,7 @@ class FakeRwsController:
                 return refused
             if request.query_params.get("action") != "set" or "value" not in form:
                 return self._error(400, CODE_NOT_ALLOWED, "expected action=set with a value")
-            self.state.symbols[key] = form["value"]
+            self.set_symbol(*key, form["value"])
             for hook in self.on_symbol_write:
                 hook(*key, form["value"])
             return Response(status_code=204)
@@ -414,6 +438,74 @@ class FakeRwsController:
             return Response(status_code=204)
         return Response(self.state.files[path], media_type="application/octet-stream")
 
+    async def _subscribe(self, request: Request) -> Response:
+        """``resources=1&1=<resource>&1-p=<priority>&...``: 201 with the ``ws://.../poll/<id>`` link."""
+        raw = parse_qs((await request.body()).decode())
+        self._record(request, {k: v[-1] for k, v in raw.items()})
+        resources = [raw[n][-1] for n in raw.get("resources", []) if n in raw]
+        if not resources:
+            return self._error(400, CODE_NOT_ALLOWED, "no resources to subscribe to")
+        sid = str(len(self._subscriptions) + 1)
+        self._subscriptions[sid] = (resources, asyncio.Queue())
+        self.subscriptions_made += 1
+        host = request.headers.get("host", "127.0.0.1")
+        html = (
+            '<html xmlns="http://www.w3.org/1999/xhtml"><body><div class="state">'
+            f'<a href="ws://{host}/poll/{sid}" rel="self"></a></div></body></html>'
+        )
+        return Response(
+            html, status_code=201, media_type="application/xhtml+xml", headers={"Location": f"/subscription/{sid}"}
+        )
+
+    async def _unsubscribe(self, request: Request) -> Response:
+        sid = request.path_params["sid"]
+        self._subscriptions.pop(sid, None)
+        ws = self._sockets.pop(sid, None)
+        if ws is not None:
+            with contextlib.suppress(RuntimeError):
+                await ws.close()
+        return Response(status_code=200)
+
+    async def _poll(self, ws: WebSocket) -> None:
+        sid = ws.path_params["sid"]
+        if ws.cookies.get(SESSION_COOKIE) not in self._sessions or sid not in self._subscriptions:
+            await ws.close(code=1008)
+            return
+        if SUBPROTOCOL not in ws.scope.get("subprotocols", []):
+            await ws.close(code=1002)
+            return
+        await ws.accept(subprotocol=SUBPROTOCOL)
+        self._sockets[sid] = ws
+        queue = self._subscriptions[sid][1]
+
+        async def push() -> None:
+            while True:
+                await ws.send_text(await queue.get())
+
+        async def until_closed() -> None:
+            with contextlib.suppress(WebSocketDisconnect):
+                while True:
+                    await ws.receive_text()
+
+        jobs = [asyncio.create_task(push()), asyncio.create_task(until_closed())]
+        try:
+            await asyncio.wait(jobs, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for job in jobs:
+                job.cancel()
+            await asyncio.gather(*jobs, return_exceptions=True)
+            if self._sockets.get(sid) is ws:
+                del self._sockets[sid]
+
+
+def _value_event(resource: str, value: str) -> str:
+    """An RWS 1.0 event document for a changed RAPID value."""
+    return (
+        '<?xml version="1.0" encoding="utf-8"?><html xmlns="http://www.w3.org/1999/xhtml"><head></head><body>'
+        '<div class="state"><ul><li class="rap-value-ev">'
+        f'<a href="{resource}" rel="self"></a><span class="value">{value}</span></li></ul></div></body></html>'
+    )
+
 
 class _AuthMiddleware:
     """Digest auth and the session cookies in front of every endpoint."""
@@ -483,7 +575,7 @@ class RapidServerEmulator:
         return self.controller.state.symbols[(task, self.MODULE, name)]
 
     def _set(self, task: str, name: str, literal: str) -> None:
-        self.controller.state.symbols[(task, self.MODULE, name)] = literal
+        self.controller.set_symbol(task, self.MODULE, name, literal)
 
     def _on_write(self, task: str, module: str, name: str, value: str) -> None:
         if module != self.MODULE or name != "cmd_seq":

@@ -8,6 +8,7 @@ command still pending is awaited, never sent again, so a retried call cannot mov
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import re
 import time
 from collections.abc import Mapping
@@ -17,7 +18,14 @@ from importlib import resources
 import numpy as np
 
 from server.core import Arm, Grip
-from server.robot.faults import CommunicationTimeout, ControllerError, Disconnected, MotionSupervision, SafetyStop
+from server.robot.faults import (
+    CommunicationTimeout,
+    ControllerError,
+    Disconnected,
+    MotionSupervision,
+    RobotFault,
+    SafetyStop,
+)
 from server.robot.yumi.literals import JointTarget, RapidLiteralError, format_num, format_value, parse_value, speeddata
 from server.robot.yumi.rws import RwsClient
 
@@ -53,7 +61,10 @@ class MailboxConfig:
     max_points: int = 64  # the traj/spd/zn array size in the module
     ack_factor: float = 1.5  # deadline = planned duration x this + ack_margin_s
     ack_margin_s: float = 2.0
-    poll_s: float = 0.05
+    poll_s: float = 0.05  # polling of ack_seq while the subscription socket is down
+    subscribe: bool = True  # acknowledgements pushed over a PERS subscription when the robot driver watches
+    watched_poll_s: float = 1.0  # a safety-net poll while the subscription is up
+    resubscribe_s: float = 1.0
     state_check_s: float = 0.25  # while awaiting an acknowledgement, look at the panel and RAPID this often
     max_grip_force_n: float = 20.0  # the SmartGripper's hold-force range
     max_grip_width_mm: float = 25.0
@@ -80,6 +91,60 @@ class TaskCommand:
     payload: dict[str, str]
 
 
+class AckWatcher:
+    """``ack_seq`` of every task over a high-priority PERS subscription, re-subscribing after a dropped socket.
+    While it is down (``live`` False) the mailbox polls."""
+
+    def __init__(self, mailbox: RapidMailbox) -> None:
+        self.mailbox = mailbox
+        self.acks: dict[str, int] = {}
+        self.live = False
+        self.subscriptions = 0
+        self._changed = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        self._task = asyncio.create_task(self._run())
+
+    async def stop(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self.live = False
+
+    async def wait(self, timeout_s: float) -> None:
+        """Until the next pushed acknowledgement, or ``timeout_s``."""
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(self._changed.wait(), timeout_s)
+
+    async def _run(self) -> None:
+        m = self.mailbox
+        names = {f"/rw/rapid/symbol/data/RAPID/{t}/{m.cfg.module}/ack_seq;value": t for t in m.cfg.tasks.values()}
+        while True:
+            try:
+                sub = await m.rws.subscribe(list(names), priority=2)
+            except RobotFault:
+                await asyncio.sleep(m.cfg.resubscribe_s)
+                continue
+            self.subscriptions += 1
+            self.live = True
+            try:
+                async for ev in sub:
+                    task = names.get(ev.resource)
+                    value = ev.values.get("value", "")
+                    if task is not None and value:
+                        self.acks[task] = int(float(value))
+                        done, self._changed = self._changed, asyncio.Event()
+                        done.set()
+            finally:
+                self.live = False
+                with contextlib.suppress(Exception):
+                    await asyncio.shield(sub.close())
+            await asyncio.sleep(m.cfg.resubscribe_s)
+
+
 class RapidMailbox:
     """Commands to the RAPID command server of both motion tasks over one RWS session."""
 
@@ -88,6 +153,18 @@ class RapidMailbox:
         self.cfg = cfg or MailboxConfig()
         self.version = module_version(module_text())
         self._heartbeat = 0
+        self.watcher: AckWatcher | None = None
+
+    async def watch(self) -> None:
+        """Have acknowledgements pushed over a subscription (polling stays as the fallback)."""
+        if self.cfg.subscribe and self.watcher is None:
+            self.watcher = AckWatcher(self)
+            self.watcher.start()
+
+    async def unwatch(self) -> None:
+        if self.watcher is not None:
+            await self.watcher.stop()
+            self.watcher = None
 
     async def _read_num(self, task: str, name: str) -> float:
         text = await self.rws.read_symbol(task, self.cfg.module, name)
@@ -139,18 +216,28 @@ class RapidMailbox:
             raise ControllerError("RAPID execution stopped while a command was running")
 
     async def _await_ack(self, task: str, seq: int, budget_s: float) -> None:
+        """Pushed acknowledgements while the subscription is up (with a slow safety-net poll), polling otherwise."""
         start = time.monotonic()
-        checked = start
+        checked = polled = start
+        w = self.watcher
         while True:
-            if int(await self._read_num(task, "ack_seq")) == seq:
-                return
             now = time.monotonic()
+            live = w is not None and w.live
+            if w is not None and w.acks.get(task) == seq:
+                return
+            if not live or now - polled >= self.cfg.watched_poll_s:
+                if int(await self._read_num(task, "ack_seq")) == seq:
+                    return
+                polled = now
             if now - start > budget_s:
                 raise CommunicationTimeout(f"{task}: acknowledgement of command {seq}", round(budget_s, 2))
             if now - checked > self.cfg.state_check_s:
                 await self.check_running()
                 checked = now
-            await asyncio.sleep(self.cfg.poll_s)
+            if live and w is not None:
+                await w.wait(self.cfg.state_check_s)
+            else:
+                await asyncio.sleep(self.cfg.poll_s)
 
     async def send(self, commands: Mapping[str, TaskCommand], planned_s: float) -> None:
         """Send one command to each named task and await every acknowledgement; raise the first task's fault.

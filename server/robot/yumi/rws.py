@@ -8,18 +8,27 @@ are retried on 503 and timeouts; writes are serialised and never retried, since 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import random
-from collections.abc import AsyncIterator, Mapping
+import re
+import xml.etree.ElementTree as ET
+from collections.abc import AsyncIterator, Mapping, Sequence
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from typing import Any
 
 import httpx
+import websockets
+from websockets.asyncio.client import ClientConnection
+from websockets.typing import Subprotocol
 
 from server.robot.faults import CommunicationTimeout, ControllerError, Disconnected
 from server.robot.yumi.literals import JointTarget
 
 RWS_REALM = "validusers@robapi.abb"
+SUBSCRIPTION_PROTOCOL = Subprotocol("robapi2_subscription")
+_XHTML = "{http://www.w3.org/1999/xhtml}"
+_POLL_LINK = re.compile(r'href="(wss?://[^"]+/poll/[^"]+)"')
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,58 @@ class ElogMessage:
     title: str
     description: str = ""
     timestamp: str = ""
+
+
+@dataclass(frozen=True)
+class RwsEvent:
+    """One change pushed on a subscription: the resource and its ``<span class=...>`` values."""
+
+    resource: str
+    values: dict[str, str]
+
+
+def parse_events(document: str) -> list[RwsEvent]:
+    """The events of one XHTML event document (``<li class="...-ev">`` items)."""
+    try:
+        root = ET.fromstring(document)
+    except ET.ParseError:
+        return []
+    out = []
+    for li in root.iter(f"{_XHTML}li"):
+        if not li.get("class", "").endswith("-ev"):
+            continue
+        link = next((a.get("href", "") for a in li.iter(f"{_XHTML}a") if a.get("rel") == "self"), "")
+        values = {sp.get("class", ""): (sp.text or "") for sp in li.iter(f"{_XHTML}span")}
+        out.append(RwsEvent(link, values))
+    return out
+
+
+class RwsSubscription:
+    """An open subscription: iterate it for events; it ends when the controller's socket closes."""
+
+    def __init__(self, client: RwsClient, location: str, ws: ClientConnection) -> None:
+        self._client = client
+        self.location = location
+        self._ws = ws
+
+    def __aiter__(self) -> RwsSubscription:
+        return self
+
+    async def __anext__(self) -> RwsEvent:
+        while True:
+            try:
+                message = await self._ws.recv()
+            except websockets.ConnectionClosed:
+                raise StopAsyncIteration from None
+            events = parse_events(message if isinstance(message, str) else message.decode())
+            if events:
+                return events[0]
+
+    async def close(self) -> None:
+        await self._ws.close()
+        with contextlib.suppress(ControllerError, Disconnected):
+            r = await self._client._send("DELETE", self.location)
+            self._client._check("DELETE", self.location, r)
 
 
 def _states(body: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -163,6 +224,31 @@ class RwsClient:
             r = await self._send("POST", path, params=params, data=dict(data or {}))
         self._check("POST", path, r)
         return r
+
+    async def subscribe(self, resources: Sequence[str], priority: int = 1) -> RwsSubscription:
+        """Subscribe to resources (priority 0 low, 1 medium, 2 high: IO and PERS only) and open the event socket
+        with the session's cookies."""
+        form: dict[str, Any] = {"resources": [str(i) for i in range(1, len(resources) + 1)]}
+        for i, res in enumerate(resources, 1):
+            form[str(i)] = res
+            form[f"{i}-p"] = str(priority)
+        async with self._write_lock:
+            r = await self._send("POST", "/subscription", data=form)
+        self._check("POST", "/subscription", r)
+        m = _POLL_LINK.search(r.text)
+        if m is None:
+            raise ControllerError("RWS /subscription: the reply holds no ws://.../poll link")
+        cookies = "; ".join(f"{k}={v}" for k, v in self._http.cookies.items())
+        try:
+            ws = await websockets.connect(
+                m.group(1),
+                additional_headers={"Cookie": cookies},
+                subprotocols=[SUBSCRIPTION_PROTOCOL],
+                open_timeout=self.cfg.connect_timeout_s,
+            )
+        except (OSError, websockets.InvalidHandshake, TimeoutError) as e:
+            raise Disconnected(f"RWS subscription socket {m.group(1)}: {e}") from e
+        return RwsSubscription(self, r.headers.get("location", "/subscription"), ws)
 
     # ------------------------------------------------------------------ panel and execution
     async def system(self) -> dict[str, str]:

@@ -29,8 +29,8 @@ def _fake() -> tuple[FakeRwsController, RapidServerEmulator]:
 def _cfg(url: str) -> YumiConfig:
     return YumiConfig(
         rws=RwsConfig(base_url=url, retry_backoff_s=0.001),
-        mailbox=MailboxConfig(poll_s=0.005, state_check_s=0.02, ack_margin_s=0.5),
         heartbeat_s=0.02,
+        mailbox=MailboxConfig(poll_s=0.005, state_check_s=0.02, ack_margin_s=0.5, resubscribe_s=0.05),
     )
 
 
@@ -143,3 +143,27 @@ async def test_grips_shake_and_recovery(rig):
     assert controller.state.execution == "running"
     assert emulator.grips["T_ROB_L"][0] == 0 and emulator.grips["T_ROB_R"][0] == 0
     np.testing.assert_allclose(controller.state.joints["ROB_L"].to_urdf(), L_NICE_STATE, atol=1e-5)
+
+
+async def test_acknowledgements_are_pushed_and_a_dropped_socket_falls_back_to_polling(rig):
+    controller, _, robot = rig
+    watcher = robot.mailbox.watcher
+    for _ in range(100):
+        if watcher.live:
+            break
+        await asyncio.sleep(0.01)
+    assert watcher.live
+
+    def ack_reads() -> int:
+        return sum(r.method == "GET" and r.path.endswith("/ack_seq") for r in controller.requests)
+
+    before = ack_reads()
+    await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))})
+    assert ack_reads() - before <= 2  # the pending check, then the pushed event: no polling
+    await controller.drop_websockets()
+    await robot.move({Arm.LEFT: Pose.top_down((0.44, 0.2, 0.15))})  # completes by polling meanwhile
+    for _ in range(300):
+        if watcher.subscriptions == 2 and watcher.live:
+            break
+        await asyncio.sleep(0.01)
+    assert watcher.subscriptions == 2 and watcher.live

@@ -130,3 +130,19 @@ async def test_concurrent_writes_are_serialised(fake):
         await asyncio.gather(*(rws.write_symbol("T_ROB_L", "M", "x", str(i)) for i in range(10)))
     writes = [r.form["value"] for r in fake.requests if r.path.endswith("/M/x")]
     assert writes == [str(i) for i in range(10)]
+
+
+async def test_subscriptions_push_changes_with_the_session_cookies_until_the_socket_drops(fake):
+    fake.state.symbols[("T_ROB_L", "M", "ack_seq")] = "0"
+    async with _client(fake) as rws:
+        sub = await rws.subscribe(["/rw/rapid/symbol/data/RAPID/T_ROB_L/M/ack_seq;value"], priority=2)
+        await rws.write_symbol("T_ROB_L", "M", "ack_seq", "3")
+        event = await asyncio.wait_for(sub.__anext__(), 2.0)
+        assert event.resource.endswith("/ack_seq;value") and event.values["value"] == "3"
+        form = next(r.form for r in fake.requests if r.path == "/subscription")
+        assert form["1-p"] == "2"
+        await fake.drop_websockets()
+        with pytest.raises(StopAsyncIteration):
+            await asyncio.wait_for(sub.__anext__(), 2.0)
+        await sub.close()
+    assert fake.challenges == 1  # the socket rode on the session's cookies
