@@ -37,8 +37,9 @@ from server.db.engine import make_engine, make_sessionmaker
 from server.db.migrate import upgrade_async
 from server.db.models import Role, User
 from server.jobs.bus import EventBus
-from server.jobs.robot_backend import RobotBackend
+from server.jobs.robot_backend import LabRobot, RobotBackend
 from server.jobs.runner import JobRunner
+from server.robot.lab_config import LabConfig
 from server.viz.live import VizHub
 
 log = logging.getLogger("sgtm")
@@ -80,6 +81,8 @@ async def _import_shipped_models(sm, settings: Settings, announce=print) -> None
 
 def create_app(settings: Settings | None = None, *, robot: RobotBackend | None = None, announce=print) -> FastAPI:
     settings = settings or Settings()
+    if robot is None and settings.backend == "robot" and settings.robot_config is not None:
+        robot = LabRobot(LabConfig.load(settings.robot_config))
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

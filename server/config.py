@@ -17,6 +17,7 @@ class Settings(BaseSettings):
     data_dir: Path = Path("data")  # SQLite database, trial records (events, frames), checkpoints
     database_url: str | None = None  # None: SQLite (WAL) at data_dir/sgtm.db; postgresql://... for labs
     backend: Literal["sim", "robot"] = "sim"  # default for new trials; "robot" means a YuMi + PhoXi is attached
+    robot_config: Path | None = None  # the lab config (TOML) of the attached YuMi and PhoXi
     workers: int = Field(2, ge=1, le=64)  # simulated trials in parallel, each in its own process
 
     # Job runner

@@ -1,6 +1,6 @@
 """The ``sgtm`` command line. Each domain registers its subcommands once: the simulator (``sim``), perception,
-SGTM trials and the protocol (``trials``), the service (``service``), training (``train``) and the model registry
-(``models``)."""
+SGTM trials and the protocol (``trials``), the service (``service``), the hardware (``hardware``), training
+(``train``) and the model registry (``models``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from server.cli import models, perception, service, sim, train, trials
+from server.cli import hardware, models, perception, service, sim, train, trials
 from server.cli.output import CliError
 
 
@@ -18,7 +18,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     bench = sub.add_parser("bench", help="benchmarks").add_subparsers(dest="bench_command", required=True)
-    for domain in (service, sim, perception, trials, train, models):
+    for domain in (service, hardware, sim, perception, trials, train, models):
         domain.register(sub, bench)
     return p
 

@@ -45,6 +45,7 @@ def service_settings(args: argparse.Namespace):
             "database_url": args.database_url,
             "backend": getattr(args, "backend", None),
             "workers": getattr(args, "workers", None),
+            "robot_config": getattr(args, "robot_config", None),
         }.items()
         if v is not None
     }

@@ -10,6 +10,7 @@ import json
 import os
 import socket
 import sys
+from pathlib import Path
 
 from server.cli.arguments import add_db_arguments, service_settings
 from server.cli.output import CliError
@@ -32,6 +33,15 @@ def _serve(args: argparse.Namespace) -> int:
 
     settings = service_settings(args)
     _check_port(settings.host, settings.port)
+    if settings.backend == "robot" and settings.robot_config is None:
+        raise CliError("--backend robot needs --robot-config lab.toml (docs/hardware.md describes the file)")
+    if settings.robot_config is not None:
+        from server.robot.lab_config import LabConfig, LabConfigError
+
+        try:
+            LabConfig.load(settings.robot_config)
+        except LabConfigError as e:
+            raise CliError(str(e)) from e
     if settings.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
     shown = "localhost" if settings.host in ("127.0.0.1", "::1") else settings.host
@@ -143,6 +153,7 @@ def register(sub, bench) -> None:
     sv.add_argument("--port", type=int, help="default 8000")
     add_db_arguments(sv)
     sv.add_argument("--backend", choices=("sim", "robot"), help="default sim; robot: a YuMi + PhoXi is attached")
+    sv.add_argument("--robot-config", type=Path, help="the lab config (TOML) of the YuMi and PhoXi (--backend robot)")
     sv.add_argument("--workers", type=int, help="simulated trials in parallel (default 2)")
     sv.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
     sv.set_defaults(func=_serve)

@@ -3,9 +3,14 @@ no driver attached a robot trial fails with a message saying so, instead of pret
 
 from __future__ import annotations
 
-from typing import Protocol
+import contextlib
+from typing import Any, Protocol
 
+from server.robot.faults import RobotFault
+from server.robot.lab_config import LabConfig
+from server.robot.phoxi.calibration import CalibrationError
 from server.robot.session import RobotSession
+from server.robot.yumi.driver import YumiRobot
 
 
 class RobotUnavailable(RuntimeError):
@@ -21,3 +26,27 @@ class NoRobot:
 
     async def open(self, spec: dict) -> RobotSession:
         raise RobotUnavailable("no robot is attached: the YuMi and PhoXi drivers are not configured on this service")
+
+
+class LabRobot:
+    """The lab's YuMi and PhoXi from its config, connected for each robot trial and closed after it."""
+
+    def __init__(self, cfg: LabConfig) -> None:
+        self.cfg = cfg
+
+    async def open(self, spec: dict[str, Any]) -> RobotSession:
+        robot = YumiRobot(self.cfg.yumi)
+        try:
+            camera = self.cfg.camera()
+            await robot.connect()
+        except (RobotFault, CalibrationError) as e:
+            await robot.close()
+            raise RobotUnavailable(f"the robot cannot be opened: {e}") from e
+        try:
+            await camera.connect()
+        except RobotFault as e:
+            await robot.close()
+            with contextlib.suppress(Exception):
+                await camera.close()
+            raise RobotUnavailable(f"the camera cannot be opened: {e}") from e
+        return RobotSession(robot, camera)

@@ -384,5 +384,5 @@ class JobRunner:
             )
             raise
         finally:
-            await asyncio.to_thread(session.close)
+            await session.aclose()
         return self._final(ingest, r, None, 0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,3 +29,16 @@ class RobotSession:
         closer = getattr(self.robot, "close", None)
         if callable(closer):
             closer()
+
+    async def aclose(self) -> None:
+        """Close the drivers: a coroutine closer (hardware) is awaited, a blocking one (the simulator's worker
+        thread) runs off the event loop."""
+        parts: list[Any] = [self.robot]
+        if id(self.camera) != id(self.robot):  # one simulator object can serve as both
+            parts.append(self.camera)
+        for part in parts:
+            closer = getattr(part, "close", None)
+            if inspect.iscoroutinefunction(closer):
+                await closer()
+            elif callable(closer) and part is self.robot:
+                await asyncio.to_thread(closer)

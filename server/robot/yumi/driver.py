@@ -36,8 +36,8 @@ MECHUNITS = {Arm.LEFT: "ROB_L", Arm.RIGHT: "ROB_R"}
 class WorkspaceBox:
     """Where one arm's tool centre point may go (m, robot base frame)."""
 
-    x_m: tuple[float, float] = (0.12, 0.68)  # the original code's picking box (hardware-drivers.md §10)
-    y_m: tuple[float, float] = (-0.55, 0.55)
+    x_m: tuple[float, float] = (0.12, 0.62)  # the original code's picking box, trimmed to the arms' reach
+    y_m: tuple[float, float] = (-0.50, 0.50)
     z_m: tuple[float, float] = (0.02, 0.75)  # the shake lifts the cable 0.7 m
 
     def check(self, arm: Arm, p: Sequence[float] | np.ndarray) -> None:
