@@ -38,7 +38,7 @@ class WorkspaceBox:
 
     x_m: tuple[float, float] = (0.12, 0.62)  # the original code's picking box, trimmed to the arms' reach
     y_m: tuple[float, float] = (-0.50, 0.50)
-    z_m: tuple[float, float] = (0.02, 0.75)  # the shake lifts the cable 0.7 m
+    z_m: tuple[float, float] = (0.0, 0.75)  # from the table top (z = 0) to the shake's 0.7 m lift
 
     def check(self, arm: Arm, p: Sequence[float] | np.ndarray) -> None:
         for k, (lo, hi) in enumerate((self.x_m, self.y_m, self.z_m)):
@@ -54,7 +54,7 @@ class YumiSafety:
     """Limits the driver enforces before it sends anything."""
 
     boxes: Mapping[Arm, WorkspaceBox] = field(default_factory=lambda: {a: WorkspaceBox() for a in Arm})
-    max_speed_mps: float = 0.5
+    max_speed_mps: float = 1.0  # every motion is slowed to this cap (the YuMi's rated TCP speed is 1.5 m/s)
     max_wrist_rps: float = 6.98  # YuMi joints 4-6 (URDF velocity limit)
     max_grip_force_n: float = 20.0
 
@@ -188,9 +188,7 @@ class YumiRobot:
         if speed is not None and speed <= 0:
             raise ValueError(f"speed must be positive, got {speed}")
         v = lim.speed_mps if speed is None else speed
-        if v > s.max_speed_mps:
-            raise ValueError(f"speed {v} m/s is above the configured cap of {s.max_speed_mps} m/s")
-        return MotionLimits(v, lim.accel_mps2, min(lim.wrist_speed_rps, s.max_wrist_rps))
+        return MotionLimits(min(v, s.max_speed_mps), lim.accel_mps2, min(lim.wrist_speed_rps, s.max_wrist_rps))
 
     async def _joint_paths(
         self, targets: Mapping[Arm, Pose | Sequence[Pose]]
@@ -226,7 +224,7 @@ class YumiRobot:
         async with self._motion():
             try:
                 await self._call(
-                    self.mailbox.move(joint, limits.speed_mps, limits.wrist_speed_rps, planned_s),
+                    self.mailbox.move(joint, limits.speed_mps, limits.wrist_speed_rps, planned_s, force_limit),
                     planned_s * 2 + self.cfg.call_timeout_s,
                 )
             except MotionSupervision:
@@ -242,7 +240,10 @@ class YumiRobot:
         limits = self._limits(speed)
         cart, joint = await self._joint_paths(targets)
         _, planned = plan(cart, limits, 0.05)
-        return await self._run(joint, planned, limits, force_limit)
+        result = await self._run(joint, planned, limits, force_limit)
+        if speed is not None and speed > limits.speed_mps:
+            result.detail["speed_capped_mps"] = limits.speed_mps
+        return result
 
     async def home(self) -> MotionResult:
         """Both arms to their nice states in joint space."""

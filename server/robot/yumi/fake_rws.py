@@ -15,7 +15,7 @@ import re
 import secrets
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 from urllib.parse import parse_qs
 
 from starlette.applications import Starlette
@@ -537,6 +537,19 @@ class _AuthMiddleware:
         await self.app(scope, receive, send_with_cookies)
 
 
+class MotionDriver(Protocol):
+    """What really moves when the emulated command server runs a command (the HIL simulator's world)."""
+
+    async def move(
+        self, task: str, targets: list[JointTarget], force_limit_n: float, sync: bool
+    ) -> tuple[int, JointTarget]:
+        """Run a trajectory; returns the error code (0, or 50204 for a motion-supervision stop) and the joints
+        where the arm ended."""
+        ...
+
+    async def grip(self, task: str, command: int, width_mm: float, force_n: float) -> None: ...
+
+
 @dataclass
 class MotionFaults:
     """Faults the emulated command server injects into the next motion: after so many seconds of motion."""
@@ -559,6 +572,7 @@ class RapidServerEmulator:
         self.controller = controller
         self.time_scale = time_scale
         self.faults = MotionFaults()
+        self.driver: MotionDriver | None = None  # the hardware-in-the-loop world, else motions are only timed
         self.grips: dict[str, tuple[int, float, float]] = {}
         self.on_motion: list[Callable[[str, list[JointTarget], list[float]], None]] = []
         self.commands: list[tuple[str, int]] = []  # (task, cmd_kind) in the order they ran
@@ -596,12 +610,16 @@ class RapidServerEmulator:
             if err is None:
                 return  # stopped by the emergency stop: no acknowledgement
         elif kind == 3:
-            self.grips[task] = (
+            grip = (
                 int(float(self._symbol(task, "grip_cmd"))),
                 float(self._symbol(task, "grip_mm")),
                 float(self._symbol(task, "grip_force")),
             )
-            await asyncio.sleep(0.2 * self.time_scale)
+            self.grips[task] = grip
+            if self.driver is not None:
+                await self.driver.grip(task, *grip)
+            else:
+                await asyncio.sleep(0.2 * self.time_scale)
         else:
             err = -1
         self._set(task, "err_code", str(err or 0))
@@ -630,6 +648,17 @@ class RapidServerEmulator:
             hook(task, targets, durations)
         total = sum(durations)
         f = self.faults
+        if self.driver is not None and f.estop_after_s is None and f.supervision_after_s is None:
+            limit = (
+                float(self._symbol(task, "force_limit_n"))
+                if (task, self.MODULE, "force_limit_n") in self.controller.state.symbols
+                else 0.0
+            )
+            code, final = await self.driver.move(task, targets, limit, int(float(self._symbol(task, "cmd_kind"))) == 2)
+            self.controller.state.joints[mu] = final
+            if code == 50204:
+                self.controller.add_elog(50204, "Motion supervision", desc=f"{mu}: collision detected")
+            return code
         if f.estop_after_s is not None and f.estop_after_s < total:
             await asyncio.sleep(f.estop_after_s * self.time_scale)
             f.estop_after_s = None

@@ -279,8 +279,16 @@ class RapidMailbox:
             "zn": "[" + ",".join(zones) + "]",
         }
 
-    async def move(self, paths: Mapping[Arm, np.ndarray], tcp_mps: float, wrist_rps: float, planned_s: float) -> None:
+    async def move(
+        self,
+        paths: Mapping[Arm, np.ndarray],
+        tcp_mps: float,
+        wrist_rps: float,
+        planned_s: float,
+        force_limit_n: float | None = None,
+    ) -> None:
         """Joint-space paths (N x 7, URDF order, radians) that the gate validated; two arms move synchronised.
+        With ``force_limit_n`` RAPID tightens motion supervision for the move.
 
         Paths longer than the module's arrays go in consecutive chunks that share their joining point.
         """
@@ -297,9 +305,10 @@ class RapidMailbox:
         for k, i in enumerate(starts):
             j = min(i + self.cfg.max_points, n)
             share = planned_s * (j - i) / max(n, 1)
+            limit = {"force_limit_n": format_num(round(force_limit_n or 0.0, 2))}
             cmds = {
                 self.cfg.tasks[a]: TaskCommand(
-                    KIND_SYNC_MOVE if sync else KIND_MOVE, self._trajectory(q[i:j], tcp_mps, wrist_rps)
+                    KIND_SYNC_MOVE if sync else KIND_MOVE, self._trajectory(q[i:j], tcp_mps, wrist_rps) | limit
                 )
                 for a, q in arrays.items()
             }

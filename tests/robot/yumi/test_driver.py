@@ -81,15 +81,17 @@ async def test_a_gated_move_lands_where_asked(rig):
     ]
 
 
-async def test_targets_outside_reach_box_or_speed_cap_are_refused_before_anything_is_sent(rig):
-    _, emulator, robot = rig
+async def test_targets_outside_reach_or_box_are_refused_before_anything_is_sent_and_speed_is_capped(rig):
+    controller, emulator, robot = rig
     with pytest.raises(Unreachable, match="safety box"):
         await robot.move({Arm.LEFT: Pose.top_down((0.70, 0.1, 0.1))})
     with pytest.raises(Unreachable):
         await robot.move({Arm.LEFT: Pose.top_down((0.3, -0.55, 0.1))})  # the left arm cannot cross that far
-    with pytest.raises(ValueError, match="cap"):
-        await robot.move({Arm.LEFT: Pose.top_down((0.4, 0.2, 0.15))}, speed=2.0)
     assert emulator.commands == []
+    capped = await robot.move({Arm.LEFT: Pose.top_down((0.4, 0.2, 0.15))}, speed=2.0)
+    assert capped.detail["speed_capped_mps"] == 1.0  # the safety cap, whatever a primitive asks
+    spd = controller.state.symbols[("T_ROB_L", "SGTM_Server", "spd")]
+    assert spd.startswith("[[1000,")
     assert not robot.can_reach(Arm.LEFT, Pose.top_down((0.75, 0.1, 0.1)))
     assert robot.can_reach(Arm.LEFT, Pose.top_down((0.4, 0.2, 0.15)))
 

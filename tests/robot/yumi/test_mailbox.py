@@ -36,7 +36,7 @@ async def test_install_loads_the_shipped_module_once_into_both_tasks(rig):
     assert controller.state.modules == {"T_ROB_L": {"SGTM_Server"}, "T_ROB_R": {"SGTM_Server"}}
     assert controller.state.files["sgtm_server.mod"].decode() == module_text()
     assert controller.state.execution == "running" and controller.state.master is None
-    assert mailbox.version == module_version(module_text()) == 1
+    assert mailbox.version == module_version(module_text()) == 2
     assert await mailbox.install() is False  # the right version is there: nothing reloaded
     assert sum(r.query.get("action") == "loadmod" for r in controller.requests) == 2
 

@@ -4,7 +4,9 @@ MODULE SGTM_Server
     ! copies cmd_seq into ack_seq, with err_code 0 or the ERRNO that stopped it. Sequence numbers make the host's
     ! retries safe: a command runs once per cmd_seq. If the host's heartbeat stops changing for heartbeat_timeout
     ! seconds the arm stops and stays stopped until the host recovers it (RAPID stop, reset PP, start).
-    PERS num server_version:=1;
+    ! force_limit_n > 0 tightens motion supervision for the command (tune_per_n percent per newton, to calibrate
+    ! on the robot); a stop by it is reported as 50204, the motion-supervision event.
+    PERS num server_version:=2;
     PERS num cmd_seq:=0;
     PERS num ack_seq:=0;
     PERS num cmd_kind:=0;
@@ -15,6 +17,8 @@ MODULE SGTM_Server
     PERS num grip_force:=0;
     PERS num host_heartbeat:=0;
     PERS num heartbeat_timeout:=2;
+    PERS num force_limit_n:=0;
+    PERS num tune_per_n:=5;
     PERS tooldata sgtm_tcp:=[TRUE,[[0,0,132.5],[1,0,0,0]],[0.262,[7.8,11.9,50.7],[1,0,0,0],0.00022,0.00024,0.00009]];
     PERS tasks sgtm_tasks{2}:=[["T_ROB_L"],["T_ROB_R"]];
     VAR jointtarget traj{64};
@@ -61,7 +65,16 @@ MODULE SGTM_Server
         ENDWHILE
     ENDPROC
 
+    PROC sgtm_supervise()
+        IF force_limit_n>0 THEN
+            MotionSup\On\TuneValue:=Max(1,Min(300,force_limit_n*tune_per_n));
+        ELSE
+            MotionSup\On\TuneValue:=100;
+        ENDIF
+    ENDPROC
+
     PROC sgtm_move()
+        sgtm_supervise;
         FOR i FROM 1 TO n_pts DO
             MoveAbsJ traj{i},spd{i},zn{i},sgtm_tcp;
         ENDFOR
@@ -71,6 +84,7 @@ MODULE SGTM_Server
     ENDPROC
 
     PROC sgtm_sync_move()
+        sgtm_supervise;
         SyncMoveOn sgtm_sync_on,sgtm_tasks;
         FOR i FROM 1 TO n_pts DO
             MoveAbsJ traj{i}\ID:=i,spd{i},zn{i},sgtm_tcp;
@@ -100,6 +114,9 @@ MODULE SGTM_Server
 
     PROC sgtm_fail(num code)
         err_code:=code;
+        IF code=ERR_COLLISION_STOP THEN
+            err_code:=50204;
+        ENDIF
         StopMove;
         ClearPath;
         StartMove;

@@ -1,0 +1,52 @@
+"""Hardware in the loop: an SGTM trial through RWS, the RAPID command server and GenICam against the simulated
+cable, and a fault mid-trial that ends it safely."""
+
+import pytest
+
+from server.core import TrialSpec
+from server.jobs.composition import run_on_session
+from server.robot.hil import hil_rig
+from server.robot.phoxi.camera import PhoXiCamera
+from server.robot.phoxi.genicam import HarvestersBackend
+from server.robot.session import RobotSession
+from server.robot.yumi.driver import YumiConfig, YumiRobot
+from server.robot.yumi.mailbox import MailboxConfig
+from server.robot.yumi.rws import RwsConfig
+
+# the simulated world runs slower than real time: a motion's acknowledgement may take several times its plan
+HIL_MAILBOX = MailboxConfig(ack_factor=10.0, ack_margin_s=30.0)
+
+pytestmark = pytest.mark.slow
+
+
+async def _trial(rig, spec: TrialSpec):
+    robot = YumiRobot(YumiConfig(rws=RwsConfig(base_url=rig.url), mailbox=HIL_MAILBOX))
+    camera = PhoXiCamera(HarvestersBackend("hil.cti", "PHOXI-FAKE-1", lambda: rig.harvester), rig.calibration)
+    await robot.connect()
+    await camera.connect()
+    session = RobotSession(robot, camera, truth=rig.sim.truth)
+    try:
+        return (await run_on_session(spec, session)).result
+    finally:
+        await session.aclose()
+
+
+async def test_a_short_trial_runs_through_the_wire_protocols():
+    spec = TrialSpec(tier=0, seed=0, perception="classical", time_cap_s=45.0)
+    async with hil_rig(spec) as rig:
+        result = await _trial(rig, spec)
+        kinds = {k for _, k in rig.emulator.commands}
+    assert result.actions >= 1, result
+    assert {1, 3} <= kinds or {2, 3} <= kinds  # trajectories and gripper commands reached RAPID
+    assert rig.harvester.acquirer.triggers >= 1  # frames came through the GenICam backend
+    assert rig.controller.challenges == 1
+
+
+async def test_an_emergency_stop_mid_trial_ends_it_with_mode_f_and_a_safe_stop():
+    spec = TrialSpec(tier=0, seed=0, perception="classical", time_cap_s=120.0)
+    async with hil_rig(spec) as rig:
+        rig.emulator.faults.estop_after_s = 0.0
+        result = await _trial(rig, spec)
+    assert "F" in result.failure_modes, result
+    assert rig.controller.state.ctrlstate == "emergencystop"
+    assert not any(r.path == "/rw/panel/ctrlstate" and r.method == "POST" for r in rig.controller.requests)
