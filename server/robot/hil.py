@@ -15,12 +15,19 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 
 import numpy as np
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import JSONResponse, Response
+from starlette.routing import Route
 
 from server.core import Arm, Grip, Pose, TrialSpec
 from server.robot.faults import RobotFault
 from server.robot.loopback import serve
+from server.robot.phoxi.backend import BackendTimeout
 from server.robot.phoxi.calibration import CameraCalibration
 from server.robot.phoxi.fake import FakeHarvester, FrameSource
+from server.robot.phoxi.genicam import HarvestersBackend
+from server.robot.phoxi.remote import frame_bytes
 from server.robot.session import RobotSession
 from server.robot.sim_robot import SimCamera, SimRobot
 from server.robot.sim_session import build_sim_session
@@ -128,6 +135,39 @@ def calibration_of(camera: SimCamera) -> CameraCalibration:
             "image_shape": [k.height, k.width],
             "date": "hil",
         }
+    )
+
+
+def camera_app(harvester: FakeHarvester) -> Starlette:
+    """The fake PhoXi served for ``RemoteBackend``: every device call runs off the event loop (its frame source
+    renders through the simulated robot's thread)."""
+    backend = HarvestersBackend("hil.cti", harvester.serial, lambda: harvester)
+    backend.connect()
+    backend.configure()
+
+    async def health(request: Request) -> Response:
+        return JSONResponse({"ok": True, "device": harvester.serial})
+
+    async def trigger(request: Request) -> Response:
+        return JSONResponse({"frame_id": await asyncio.to_thread(backend.trigger)})
+
+    async def frame(request: Request) -> Response:
+        try:
+            timeout = min(float(request.query_params.get("timeout", "10")), 120.0)
+        except ValueError:
+            return JSONResponse({"detail": "timeout must be a number of seconds"}, status_code=422)
+        try:
+            raw = await asyncio.to_thread(backend.fetch, timeout)
+        except BackendTimeout:
+            return JSONResponse({"detail": "no frame in time"}, status_code=504)
+        return Response(frame_bytes(raw), media_type="application/octet-stream")
+
+    return Starlette(
+        routes=[
+            Route("/health", health, methods=["GET"]),
+            Route("/trigger", trigger, methods=["POST"]),
+            Route("/frame", frame, methods=["GET"]),
+        ]
     )
 
 

@@ -37,6 +37,7 @@ from server.core import Arm
 from server.robot.phoxi.calibration import CameraCalibration
 from server.robot.phoxi.camera import PhoXiCamera
 from server.robot.phoxi.genicam import HarvestersBackend
+from server.robot.phoxi.remote import RemoteBackend
 from server.robot.yumi.driver import WorkspaceBox, YumiConfig, YumiSafety
 from server.robot.yumi.rws import RwsConfig
 
@@ -47,9 +48,10 @@ class LabConfigError(ValueError):
 
 @dataclass(frozen=True)
 class PhoXiSettings:
-    backend: str = "genicam"
+    backend: str = "genicam"  # or "remote": a camera served over HTTP (the HIL simulator's)
     device_id: str | None = None
     gentl_producer: str = ""
+    url: str = ""  # the remote backend's address
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,8 @@ class LabConfig:
     def camera(self, harvester_factory: Callable[[], Any] | None = None) -> PhoXiCamera:
         """The configured PhoXi (not yet connected); raises ``CalibrationError`` for a bad calibration file."""
         calibration = CameraCalibration.load(self.calibration_file)
+        if self.phoxi.backend == "remote":
+            return PhoXiCamera(RemoteBackend(self.phoxi.url), calibration)
         backend = HarvestersBackend(self.phoxi.gentl_producer, self.phoxi.device_id, harvester_factory)
         return PhoXiCamera(backend, calibration)
 
@@ -110,13 +114,23 @@ class LabConfig:
         if not 0 <= limits.max_grip_force_n <= 20:
             raise LabConfigError("[safety] max_grip_force_n must be in [0, 20] N (the SmartGripper's range)")
         backend = _get(phoxi, "phoxi", "backend", str, "genicam")
-        if backend not in ("genicam",):
-            raise LabConfigError(f"[phoxi] backend {backend!r}: supported is 'genicam' (harvesters + a GenTL producer)")
-        cam = PhoXiSettings(backend, phoxi.get("device_id"), _get(phoxi, "phoxi", "gentl_producer", str, ""))
+        if backend not in ("genicam", "remote"):
+            raise LabConfigError(
+                f"[phoxi] backend {backend!r}: supported are 'genicam' (harvesters + a GenTL producer) and 'remote'"
+            )
+        url = _get(phoxi, "phoxi", "url", str, "")
+        if backend == "remote" and not url.startswith("http"):
+            raise LabConfigError("[phoxi] url: the remote backend needs the camera's http:// address")
+        cam = PhoXiSettings(backend, phoxi.get("device_id"), _get(phoxi, "phoxi", "gentl_producer", str, ""), url)
+        mailbox = replace(
+            YumiConfig().mailbox,
+            ack_factor=_get(yumi, "yumi", "ack_timeout_factor", float, YumiConfig().mailbox.ack_factor),
+            ack_margin_s=_get(yumi, "yumi", "ack_margin_s", float, YumiConfig().mailbox.ack_margin_s),
+        )
         cal_file = Path(_get(cal, "calibration", "file", str))
         if not cal_file.is_absolute():
             cal_file = base / cal_file
-        return cls(replace(YumiConfig(), rws=rws, safety=limits), cam, cal_file, source)
+        return cls(replace(YumiConfig(), rws=rws, safety=limits, mailbox=mailbox), cam, cal_file, source)
 
 
 def _section(d: dict[str, Any], name: str) -> dict[str, Any]:

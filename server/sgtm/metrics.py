@@ -31,6 +31,8 @@ class TrialResult:
     failure_modes: list[str] = field(default_factory=list)
     action_mix: dict[str, Any] = field(default_factory=dict)  # where the actions and trial time went (action_mix.py)
     wall_profile: dict[str, Any] = field(default_factory=dict)  # where the wall-clock time went (simulated trials)
+    # False on hardware: no ground truth, so untangling is unknown (reported False) until an operator records it
+    ground_truth: bool = True
 
     @property
     def sim_rtf(self) -> float:
@@ -49,8 +51,28 @@ class TrialResult:
 def compute(events: Sequence[TrialEvent], tier: int, reason: str, wall_s: float) -> TrialResult:
     """Score one trial from its events (the ground-truth snapshots are the simulator's side channel)."""
     truth = [e for e in events if isinstance(e, GroundTruth)]
-    if not truth:
-        raise ValueError("a trial needs at least the start state's ground truth to be scored")
+    finished = [e for e in events if isinstance(e, TrialFinished)]
+    end_t = finished[-1].t if finished else (events[-1].t if events else 0.0)
+    terminated = reason == "terminated"
+    if not truth:  # a robot trial: what the robot did is known, whether the cable is untangled is not
+        return TrialResult(
+            tier=tier,
+            untangled=False,
+            untangled_at_end=False,
+            terminated=terminated,
+            termination_correct=False,
+            false_termination=False,
+            actions=sum(isinstance(e, ActionStarted) for e in events),
+            time_to_untangle_s=None,
+            time_to_terminate_s=end_t if terminated else None,
+            knots_initial=0,
+            knots_untangled=0,
+            duration_s=end_t,
+            wall_s=wall_s,
+            reason=reason,
+            action_mix=action_mix(events),
+            ground_truth=False,
+        )
     n0 = truth[0].n_knots
     first_untangled = next((g.t for g in truth if g.untangled), None)
     if truth[0].untangled:
@@ -60,9 +82,6 @@ def compute(events: Sequence[TrialEvent], tier: int, reason: str, wall_s: float)
         for k in range(1, n0 + 1)
         if any(g.n_knots <= n0 - k for g in truth)
     ]
-    finished = [e for e in events if isinstance(e, TrialFinished)]
-    end_t = finished[-1].t if finished else (events[-1].t if events else 0.0)
-    terminated = reason == "terminated"
     final = truth[-1]
     return TrialResult(
         tier=tier,

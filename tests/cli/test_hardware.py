@@ -50,3 +50,9 @@ def test_serve_with_the_robot_needs_a_valid_lab_config(tmp_path):
         str(_free_port()),
     )
     assert res.returncode == 2 and "[yumi] host is missing" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_hil_serve_names_a_bad_fault():
+    for fault, needle in (("bogus", "expected estop"), ("supervision", "needs @SECONDS"), ("estop@soon", "a number")):
+        res = run("hil", "serve", "--fault", fault)
+        assert res.returncode == 2 and needle in res.stderr and "Traceback" not in res.stderr, res.stderr

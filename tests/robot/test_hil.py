@@ -1,17 +1,25 @@
 """Hardware in the loop: an SGTM trial through RWS, the RAPID command server and GenICam against the simulated
 cable, and a fault mid-trial that ends it safely."""
 
+import asyncio
+import subprocess
+import sys
+
 import pytest
 
 from server.core import TrialSpec
 from server.jobs.composition import run_on_session
+from server.jobs.robot_backend import LabRobot
 from server.robot.hil import hil_rig
+from server.robot.lab_config import LabConfig
 from server.robot.phoxi.camera import PhoXiCamera
 from server.robot.phoxi.genicam import HarvestersBackend
 from server.robot.session import RobotSession
 from server.robot.yumi.driver import YumiConfig, YumiRobot
 from server.robot.yumi.mailbox import MailboxConfig
 from server.robot.yumi.rws import RwsConfig
+from tests.helpers.api import make_api, running_app
+from tests.helpers.db import ONLY_SQLITE
 
 # the simulated world runs slower than real time: a motion's acknowledgement may take several times its plan
 HIL_MAILBOX = MailboxConfig(ack_factor=10.0, ack_margin_s=30.0)
@@ -50,3 +58,37 @@ async def test_an_emergency_stop_mid_trial_ends_it_with_mode_f_and_a_safe_stop()
     assert "F" in result.failure_modes, result
     assert rig.controller.state.ctrlstate == "emergencystop"
     assert not any(r.path == "/rw/panel/ctrlstate" and r.method == "POST" for r in rig.controller.requests)
+
+
+@ONLY_SQLITE
+async def test_a_trial_launched_through_the_service_runs_on_sgtm_hil_serve(tmp_path, db_url):
+    lab = tmp_path / "lab.toml"
+    hil = subprocess.Popen(
+        [sys.executable, "-m", "server.cli", "hil", "serve", "--tier", "0", "--seed", "1", "--write-config", str(lab)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        for _ in range(1200):
+            if lab.exists() and (tmp_path / "lab-calibration.json").exists():
+                break
+            assert hil.poll() is None, hil.stdout.read() if hil.stdout else ""
+            await asyncio.sleep(0.1)
+        robot = LabRobot(LabConfig.load(lab))
+        async with running_app(tmp_path / "data", db_url, backend="robot", robot=robot) as (app, client):
+            api = await make_api(app, client)
+            body = {"tier": 0, "seed": 1, "time_cap_s": 40, "backend": "robot", "perception": "classical"}
+            tid = (await client.post("/api/trials", json=body, headers=api.auth("operator"))).json()["id"]
+            end = asyncio.get_running_loop().time() + 300
+            while asyncio.get_running_loop().time() < end:
+                row = (await client.get(f"/api/trials/{tid}", headers=api.auth("viewer"))).json()
+                if row["status"] not in ("queued", "running"):
+                    break
+                await asyncio.sleep(0.5)
+            assert row["status"] == "succeeded", row
+            frames = (await client.get(f"/api/trials/{tid}/frames", headers=api.auth("viewer"))).json()
+            assert frames  # captured through the remote PhoXi and recorded like a simulated trial's
+    finally:
+        hil.terminate()
+        hil.wait(30)

@@ -57,3 +57,15 @@ def test_events_round_trip_through_json():
     assert parse_event(e.model_dump_json()) == e
     with pytest.raises(ValueError):
         parse_event({"type": "nope"})
+
+
+def test_a_trial_without_ground_truth_is_scored_on_what_the_robot_did():
+    from server.sgtm.events import ActionStarted, TrialFinished
+    from server.sgtm.metrics import compute
+
+    events = [ActionStarted(index=0, primitive="shake", params={}), TrialFinished(reason="terminated", result={})]
+    for i, e in enumerate(events):
+        e.seq, e.t = i, 10.0 * (i + 1)
+    r = compute(events, 0, "terminated", 30.0)
+    assert not r.ground_truth and r.actions == 1 and r.terminated and r.time_to_terminate_s == 20.0
+    assert not r.untangled and not r.termination_correct and not r.false_termination
