@@ -142,6 +142,12 @@ class FakeRwsController:
         self.state.execution = "stopped"
         self.add_elog(10013, "Emergency stop state", msgtype=2)
 
+    def guard_stop(self) -> None:
+        """A safety guard opened (a light curtain, a door): motors off until it is reset at the robot."""
+        self.state.ctrlstate = "guardstop"
+        self.state.execution = "stopped"
+        self.add_elog(20205, "Auto stop open", msgtype=2)
+
     def hold_mastership_elsewhere(self) -> None:
         self.state.master = "other"
 
@@ -556,6 +562,8 @@ class MotionFaults:
 
     estop_after_s: float | None = None  # emergency stop: RAPID stops, nothing is acknowledged
     supervision_after_s: float | None = None  # motion supervision (elog 50204): the arm stops, the error is acked
+    guardstop_after_s: float | None = None  # a guard stop: RAPID stops, nothing is acknowledged
+    singularity_after_s: float | None = None  # "close to singularity" (elog 50026): the arm stops, the error is acked
 
 
 class RapidServerEmulator:
@@ -648,7 +656,8 @@ class RapidServerEmulator:
             hook(task, targets, durations)
         total = sum(durations)
         f = self.faults
-        if self.driver is not None and f.estop_after_s is None and f.supervision_after_s is None:
+        injected = (f.estop_after_s, f.supervision_after_s, f.guardstop_after_s, f.singularity_after_s)
+        if self.driver is not None and all(x is None for x in injected):
             limit = (
                 float(self._symbol(task, "force_limit_n"))
                 if (task, self.MODULE, "force_limit_n") in self.controller.state.symbols
@@ -664,6 +673,16 @@ class RapidServerEmulator:
             f.estop_after_s = None
             self.controller.emergency_stop()
             return None
+        if f.guardstop_after_s is not None and f.guardstop_after_s < total:
+            await asyncio.sleep(f.guardstop_after_s * self.time_scale)
+            f.guardstop_after_s = None
+            self.controller.guard_stop()
+            return None
+        if f.singularity_after_s is not None and f.singularity_after_s < total:
+            await asyncio.sleep(f.singularity_after_s * self.time_scale)
+            f.singularity_after_s = None
+            self.controller.add_elog(50026, "Close to singularity", desc=f"{mu}: joint path near a singularity")
+            return 50026
         if f.supervision_after_s is not None and f.supervision_after_s < total:
             await asyncio.sleep(f.supervision_after_s * self.time_scale)
             f.supervision_after_s = None

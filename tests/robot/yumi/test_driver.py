@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from server.core import Arm, Grip, Pose
-from server.robot.faults import MotionSupervision, SafetyStop, Unreachable
+from server.robot.faults import ControllerError, MotionSupervision, SafetyStop, Unreachable
 from server.robot.loopback import serve
 from server.robot.protocols import BimanualRobot
 from server.robot.yumi.driver import YumiConfig, YumiRobot
@@ -169,3 +169,16 @@ async def test_acknowledgements_are_pushed_and_a_dropped_socket_falls_back_to_po
             break
         await asyncio.sleep(0.01)
     assert watcher.subscriptions == 2 and watcher.live
+
+
+async def test_a_guard_stop_and_a_singularity_stop_are_typed(rig):
+    controller, emulator, robot = rig
+    emulator.faults.singularity_after_s = 0.0
+    with pytest.raises(ControllerError, match="singularity") as e:
+        await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))})
+    assert e.value.code == 50026 and not isinstance(e.value, MotionSupervision)
+    await robot.reset()  # what the trial loop does after a fault: RAPID restarted, jaws open, home
+    emulator.faults.guardstop_after_s = 0.0
+    with pytest.raises(SafetyStop, match="guardstop"):
+        await robot.move({Arm.LEFT: Pose.top_down((0.44, 0.2, 0.15))})
+    assert controller.state.ctrlstate == "guardstop"
