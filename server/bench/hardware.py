@@ -92,6 +92,69 @@ async def _run(repeats: int, progress: Progress | None) -> dict[str, Any]:
     return out
 
 
+async def _hil_trial(tier: int, seed: int, cap_s: float) -> dict[str, Any]:
+    from server.core import TrialSpec
+    from server.jobs.composition import run_on_session
+    from server.robot.hil import hil_rig
+    from server.robot.phoxi.camera import PhoXiCamera
+    from server.robot.phoxi.genicam import HarvestersBackend
+    from server.robot.session import RobotSession
+    from server.robot.yumi.driver import YumiConfig, YumiRobot
+    from server.robot.yumi.mailbox import MailboxConfig
+    from server.robot.yumi.rws import RwsConfig
+
+    spec = TrialSpec(tier=tier, seed=seed, perception="classical", time_cap_s=cap_s)
+    async with hil_rig(spec) as rig:
+        cfg = YumiConfig(rws=RwsConfig(base_url=rig.url), mailbox=MailboxConfig(ack_factor=10.0, ack_margin_s=30.0))
+        robot = YumiRobot(cfg)
+        camera = PhoXiCamera(HarvestersBackend("hil.cti", rig.harvester.serial, lambda: rig.harvester), rig.calibration)
+        await robot.connect()
+        await camera.connect()
+        session = RobotSession(robot, camera, truth=rig.sim.truth)
+        t0 = time.perf_counter()
+        try:
+            result = (await run_on_session(spec, session)).result
+        finally:
+            wall = time.perf_counter() - t0
+            await session.aclose()
+        world = rig.sim.wall_profile()
+        requests = len(rig.controller.requests)
+        commands = len(rig.emulator.commands)
+        captures = rig.harvester.acquirer.triggers
+    books = result.wall_profile
+    inside = world.get("physics_s", 0.0) + world.get("render_s", 0.0) + world.get("motion_checks_s", 0.0)
+    overhead = max(0.0, wall - inside - books.get("perception_s", 0.0) - books.get("planning_s", 0.0))
+    return {
+        "hil_tier": tier,
+        "hil_seed": seed,
+        "hil_wall_s": round(wall, 1),
+        "hil_actions": result.actions,
+        "hil_reason": result.reason,
+        "hil_world_s": round(inside, 1),
+        "hil_driver_overhead_s": round(overhead, 1),
+        "hil_driver_share": round(overhead / wall, 3) if wall else 0.0,
+        "hil_rws_requests": requests,
+        "hil_commands": commands,
+        "hil_captures": captures,
+    }
+
+
+def run_hil_trial(tier: int = 0, seed: int = 0, cap_s: float = 120.0) -> dict[str, Any]:
+    """One SGTM trial through the drivers against the HIL simulator: where its wall time went."""
+    return asyncio.run(_hil_trial(tier, seed, cap_s))
+
+
+def describe_hil(r: dict[str, Any]) -> list[str]:
+    return [
+        f"HIL trial (tier {r['hil_tier']} seed {r['hil_seed']}, classical, through RWS, RAPID and GenICam): "
+        f"{r['hil_wall_s']} s of wall time, {r['hil_actions']} actions, ended by {r['hil_reason']}",
+        f"  in the simulated world (physics, rendering, motion checks)  {r['hil_world_s']} s",
+        f"  the drivers and the protocols (the rest, less perception and planning)  {r['hil_driver_overhead_s']} s "
+        f"({r['hil_driver_share']:.1%})",
+        f"  {r['hil_rws_requests']} RWS requests, {r['hil_commands']} RAPID commands, {r['hil_captures']} captures",
+    ]
+
+
 def run(repeats: int = 20, progress: Progress | None = None) -> dict[str, Any]:
     """Median driver overhead per command (ms) over the fakes."""
     return asyncio.run(_run(repeats, progress))

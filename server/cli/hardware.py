@@ -37,7 +37,16 @@ def _bench_hardware(args: argparse.Namespace) -> int:
         raise CliError("--repeats must be at least 1")
     with step_bar(not args.json, "bench hardware", total=5 * args.repeats, unit="cmd") as step:
         out = run(args.repeats, step)
-    print(json.dumps(out) if args.json else "\n".join(describe(out)))
+    lines = describe(out)
+    if args.hil_trial:
+        from server.bench.hardware import describe_hil, run_hil_trial
+
+        if args.cap <= 0:
+            raise CliError("--cap must be positive (seconds)")
+        hil = run_hil_trial(cap_s=args.cap)
+        out |= hil
+        lines += describe_hil(hil)
+    print(json.dumps(out) if args.json else "\n".join(lines))
     return 0
 
 
@@ -126,5 +135,7 @@ def register(sub, bench) -> None:
 
     bh = bench.add_parser("hardware", help="the YuMi and PhoXi drivers' overhead per command, over the fakes")
     bh.add_argument("--repeats", type=int, default=20)
+    bh.add_argument("--hil-trial", action="store_true", help="also one tier-0 trial through the HIL simulator")
+    bh.add_argument("--cap", type=float, default=120.0, help="the HIL trial's time cap (s)")
     bh.add_argument("--json", action="store_true")
     bh.set_defaults(func=_bench_hardware)
