@@ -295,3 +295,19 @@ async def test_every_page_outside_the_api_needs_a_sign_in(api: Api) -> None:
         ("GET", "/viewer/"),
         ("GET", "/viewer/recordings/{trial_id}.viser"),
     } <= seen
+
+
+async def test_the_launch_page_names_the_attached_robot(api: Api, tmp_path) -> None:
+    from server.api.routes.pages import attached_robot
+
+    op = await _cookie_client(api, "operator")
+    try:
+        page = await op.get("/trials/new")
+        assert page.status_code == 200 and "No robot is attached" in page.text
+    finally:
+        await op.aclose()
+    lab = tmp_path / "lab.toml"
+    lab.write_text('[yumi]\nhost = "10.0.0.5"\n[phoxi]\ndevice_id = "PHOXI-7"\n[calibration]\nfile = "cal.json"\n')
+    assert attached_robot(lab) == "Robot: the YuMi at http://10.0.0.5:80 and the PhoXi PHOXI-7 (lab.toml)."
+    lab.write_text("[yumi]\n")
+    assert "[yumi] host is missing" in attached_robot(lab)

@@ -22,6 +22,7 @@ from server.api.trial_views import failure_out, trial_out
 from server.core import Knot, Position, Separation, Tightness
 from server.db.models import FailureRecord, FrameRecord, LabelSet, Role, TrainingRun, Trial
 from server.db.trial_queries import STATUSES, TrialFilters, modes_for, page_of_trials, scored_rows
+from server.robot.lab_config import LabConfig, LabConfigError
 from server.sgtm.failures import MODE_NAMES
 from server.sgtm.metrics import FAILURE_MODES
 from server.sgtm.policy import POLICIES
@@ -209,7 +210,20 @@ async def launch_page(request: Request, me: PageUser) -> Response:
         positions=list(Position),
         separations=list(Separation),
         default_backend=services(request).settings.backend,
+        robot=attached_robot(services(request).settings.robot_config),
     )
+
+
+def attached_robot(path: Path | None) -> str:
+    """One line naming the attached YuMi and PhoXi (from the lab config), for operators choosing a backend."""
+    if path is None:
+        return "No robot is attached to this service: robot trials need sgtm serve --backend robot --robot-config."
+    try:
+        cfg = LabConfig.load(path)
+    except LabConfigError as e:
+        return f"The lab config cannot be read: {e}"
+    cam = cfg.phoxi.url if cfg.phoxi.backend == "remote" else (cfg.phoxi.device_id or "the first GenICam device")
+    return f"Robot: the YuMi at {cfg.yumi.rws.base_url} and the PhoXi {cam} ({path.name})."
 
 
 @router.get("/trials/{trial_id}")
