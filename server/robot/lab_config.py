@@ -37,6 +37,7 @@ from server.core import Arm
 from server.robot.phoxi.calibration import CameraCalibration
 from server.robot.phoxi.camera import PhoXiCamera
 from server.robot.phoxi.genicam import HarvestersBackend
+from server.robot.phoxi.phoxi_api import PhoXiApiBackend
 from server.robot.phoxi.remote import RemoteBackend
 from server.robot.yumi.driver import WorkspaceBox, YumiConfig, YumiSafety
 from server.robot.yumi.rws import RwsConfig
@@ -48,7 +49,7 @@ class LabConfigError(ValueError):
 
 @dataclass(frozen=True)
 class PhoXiSettings:
-    backend: str = "genicam"  # or "remote": a camera served over HTTP (the HIL simulator's)
+    backend: str = "genicam"  # or "phoxi-api" (Photoneo's API), or "remote" (the HIL simulator's, over HTTP)
     device_id: str | None = None
     gentl_producer: str = ""
     url: str = ""  # the remote backend's address
@@ -69,6 +70,8 @@ class LabConfig:
         calibration = CameraCalibration.load(self.calibration_file)
         if self.phoxi.backend == "remote":
             return PhoXiCamera(RemoteBackend(self.phoxi.url), calibration)
+        if self.phoxi.backend == "phoxi-api":
+            return PhoXiCamera(PhoXiApiBackend(self.phoxi.device_id or ""), calibration)
         backend = HarvestersBackend(self.phoxi.gentl_producer, self.phoxi.device_id, harvester_factory)
         return PhoXiCamera(backend, calibration)
 
@@ -114,10 +117,13 @@ class LabConfig:
         if not 0 <= limits.max_grip_force_n <= 20:
             raise LabConfigError("[safety] max_grip_force_n must be in [0, 20] N (the SmartGripper's range)")
         backend = _get(phoxi, "phoxi", "backend", str, "genicam")
-        if backend not in ("genicam", "remote"):
+        if backend not in ("genicam", "phoxi-api", "remote"):
             raise LabConfigError(
-                f"[phoxi] backend {backend!r}: supported are 'genicam' (harvesters + a GenTL producer) and 'remote'"
+                f"[phoxi] backend {backend!r}: supported are 'genicam' (harvesters + a GenTL producer), "
+                "'phoxi-api' (Photoneo's API, PhoXi Control running) and 'remote'"
             )
+        if backend == "phoxi-api" and not phoxi.get("device_id"):
+            raise LabConfigError("[phoxi] device_id: the phoxi-api backend needs the device's id in PhoXi Control")
         url = _get(phoxi, "phoxi", "url", str, "")
         if backend == "remote" and not url.startswith("http"):
             raise LabConfigError("[phoxi] url: the remote backend needs the camera's http:// address")

@@ -52,6 +52,12 @@ def test_a_full_config_reaches_the_drivers(tmp_path, monkeypatch):
         (lambda t: t.replace("max_speed_mps = 0.4", "max_speed_mps = 3"), "max_speed_mps"),
         (lambda t: t.replace("max_grip_force_n = 15", "max_grip_force_n = 40"), "max_grip_force_n"),
         (lambda t: t.replace('backend = "genicam"', 'backend = "usb"'), r"\[phoxi\] backend 'usb'"),
+        (
+            lambda t: t.replace('backend = "genicam"', 'backend = "phoxi-api"').replace(
+                'device_id = "2019-09-051-LC3"\n', ""
+            ),
+            r"\[phoxi\] device_id",
+        ),
         (lambda t: t.replace('file = "cal.json"', ""), r"\[calibration\] file is missing"),
         (lambda t: t + "\n[[yumi]]\n", "not TOML"),
     ],

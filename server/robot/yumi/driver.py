@@ -21,7 +21,7 @@ import httpx
 import numpy as np
 
 from server.core import Arm, Grip, MotionResult, Pose, RobotState
-from server.robot.faults import CommunicationTimeout, ControllerError, MotionSupervision, SafetyStop, Unreachable
+from server.robot.faults import CommunicationTimeout, MotionSupervision, RobotFault, SafetyStop, Unreachable
 from server.robot.trajectory import MotionLimits, plan
 from server.robot.yumi.gate import ReachGate
 from server.robot.yumi.kinematics import KinematicsConfig, YumiKinematics
@@ -129,8 +129,9 @@ class YumiRobot:
         await self.rws.close()
 
     async def _beat(self) -> None:
+        """The host heartbeat; a missed beat is not a fault here (RAPID acts on a silence, the next call sees it)."""
         while True:
-            with contextlib.suppress(ControllerError, CommunicationTimeout):
+            with contextlib.suppress(RobotFault):
                 await self.mailbox.beat()
             await asyncio.sleep(self.cfg.heartbeat_s)
 
