@@ -297,12 +297,14 @@ class YumiRobot:
         await asyncio.shield(self._call(self.rws.stop_rapid("qstop")))
 
     async def reset(self) -> None:
-        """Recover after a fault: RAPID stopped, program pointer to main, restarted; jaws open; home. An
-        emergency or guard stop, or motors off, is the operator's to clear: it raises ``SafetyStop``."""
+        """Recover after a fault: RAPID stopped, the interrupted command discarded, program pointer to main,
+        restarted; jaws open; home. An emergency or guard stop, or motors off, is the operator's to clear: it raises
+        ``SafetyStop``."""
         await self.stop()
         state = await self._call(self.rws.ctrlstate())
         if state != "motoron":
             raise SafetyStop(f"the controller is in {state}: clear it at the robot; the service never restarts motors")
+        await self._call(self.mailbox.discard_pending())  # the interrupted motion must not resume on restart
         await self._call(self.rws.reset_pp())
         await self._call(self.rws.start_rapid())
         for arm in Arm:

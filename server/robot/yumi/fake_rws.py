@@ -112,13 +112,23 @@ class FakeRwsController:
         )
         self.app.add_middleware(_AuthMiddleware, controller=self)
 
+    def _notify(self, resource: str, kind: str, values: dict[str, str]) -> None:
+        for resources, queue in self._subscriptions.values():
+            if resource in resources:
+                queue.put_nowait(_event(resource, kind, values))
+
     def set_symbol(self, task: str, module: str, name: str, literal: str) -> None:
         """Change a RAPID variable as RAPID itself would, notifying its subscribers."""
         self.state.symbols[(task, module, name)] = literal
-        resource = f"/rw/rapid/symbol/data/RAPID/{task}/{module}/{name};value"
-        for resources, queue in self._subscriptions.values():
-            if resource in resources:
-                queue.put_nowait(_value_event(resource, literal))
+        self._notify(f"/rw/rapid/symbol/data/RAPID/{task}/{module}/{name};value", "rap-value-ev", {"value": literal})
+
+    def set_ctrlstate(self, state: str) -> None:
+        self.state.ctrlstate = state
+        self._notify("/rw/panel/ctrlstate", "pnl-ctrlstate-ev", {"ctrlstate": state})
+
+    def set_execution(self, state: str) -> None:
+        self.state.execution = state
+        self._notify("/rw/rapid/execution;ctrlexecstate", "rap-ctrlexecstate-ev", {"ctrlexecstate": state})
 
     async def drop_websockets(self) -> None:
         """Close every subscription socket from the controller's side, as a network blip would."""
@@ -138,14 +148,14 @@ class FakeRwsController:
         self._nonces.clear()
 
     def emergency_stop(self) -> None:
-        self.state.ctrlstate = "emergencystop"
-        self.state.execution = "stopped"
+        self.set_ctrlstate("emergencystop")
+        self.set_execution("stopped")
         self.add_elog(10013, "Emergency stop state", msgtype=2)
 
     def guard_stop(self) -> None:
         """A safety guard opened (a light curtain, a door): motors off until it is reset at the robot."""
-        self.state.ctrlstate = "guardstop"
-        self.state.execution = "stopped"
+        self.set_ctrlstate("guardstop")
+        self.set_execution("stopped")
         self.add_elog(20205, "Auto stop open", msgtype=2)
 
     def hold_mastership_elsewhere(self) -> None:
@@ -277,7 +287,7 @@ class FakeRwsController:
                 return self._error(403, CODE_NOT_ALLOWED, f"cannot set {target} in {self.state.ctrlstate}")
             if target not in ("motoron", "motoroff"):
                 return self._error(400, CODE_NOT_ALLOWED, f"bad ctrl-state {target!r}")
-            self.state.ctrlstate = target
+            self.set_ctrlstate(target)
             return Response(status_code=204)
         return self._reply(request, "pnl-ctrlstate", [{"_type": "pnl-ctrlstate", "ctrlstate": self.state.ctrlstate}])
 
@@ -297,9 +307,9 @@ class FakeRwsController:
         if action == "start":
             if s.ctrlstate != "motoron":
                 return self._error(403, CODE_NOT_ALLOWED, f"cannot start RAPID in {s.ctrlstate}")
-            s.execution = "running"
+            self.set_execution("running")
         elif action == "stop":
-            s.execution = "stopped"
+            self.set_execution("stopped")
             for hook in self.on_rapid_stop:
                 hook()
         elif action == "resetpp":
@@ -504,12 +514,13 @@ class FakeRwsController:
                 del self._sockets[sid]
 
 
-def _value_event(resource: str, value: str) -> str:
-    """An RWS 1.0 event document for a changed RAPID value."""
+def _event(resource: str, kind: str, values: dict[str, str]) -> str:
+    """An RWS 1.0 event document: one ``<li class="...-ev">`` with the resource's link and its values."""
+    spans = "".join(f'<span class="{k}">{v}</span>' for k, v in values.items())
     return (
         '<?xml version="1.0" encoding="utf-8"?><html xmlns="http://www.w3.org/1999/xhtml"><head></head><body>'
-        '<div class="state"><ul><li class="rap-value-ev">'
-        f'<a href="{resource}" rel="self"></a><span class="value">{value}</span></li></ul></div></body></html>'
+        f'<div class="state"><ul><li class="{kind}"><a href="{resource}" rel="self"></a>{spans}</li></ul></div>'
+        "</body></html>"
     )
 
 

@@ -98,6 +98,8 @@ class AckWatcher:
     def __init__(self, mailbox: RapidMailbox) -> None:
         self.mailbox = mailbox
         self.acks: dict[str, int] = {}
+        self.ctrlstate: str | None = None  # pushed with the acknowledgements, so a stop is seen without polling
+        self.execution: str | None = None
         self.live = False
         self.subscriptions = 0
         self._changed = asyncio.Event()
@@ -122,22 +124,30 @@ class AckWatcher:
     async def _run(self) -> None:
         m = self.mailbox
         names = {f"/rw/rapid/symbol/data/RAPID/{t}/{m.cfg.module}/ack_seq;value": t for t in m.cfg.tasks.values()}
+        panel = ["/rw/panel/ctrlstate", "/rw/rapid/execution;ctrlexecstate"]
         while True:
             try:
-                sub = await m.rws.subscribe(list(names), priority=2)
+                sub = await m.rws.subscribe([*names, *panel], priority=2)
             except RobotFault:
                 await asyncio.sleep(m.cfg.resubscribe_s)
                 continue
             self.subscriptions += 1
             self.live = True
             try:
+                self.ctrlstate, self.execution = await m.rws.ctrlstate(), await m.rws.execution()
                 async for ev in sub:
                     task = names.get(ev.resource)
                     value = ev.values.get("value", "")
                     if task is not None and value:
                         self.acks[task] = int(float(value))
-                        done, self._changed = self._changed, asyncio.Event()
-                        done.set()
+                    elif "ctrlstate" in ev.values:
+                        self.ctrlstate = ev.values["ctrlstate"]
+                    elif "ctrlexecstate" in ev.values:
+                        self.execution = ev.values["ctrlexecstate"]
+                    else:
+                        continue
+                    done, self._changed = self._changed, asyncio.Event()
+                    done.set()
             finally:
                 self.live = False
                 with contextlib.suppress(Exception):
@@ -206,13 +216,13 @@ class RapidMailbox:
         return True
 
     # ------------------------------------------------------------------ commands
-    async def check_running(self) -> None:
+    async def check_running(self, state: str | None = None, execution: str | None = None) -> None:
         """Raise ``SafetyStop`` in emergency or guard stop or with the motors off, ``ControllerError`` when RAPID
-        stopped: a command cannot be acknowledged then."""
-        state = await self.rws.ctrlstate()
+        stopped: a command cannot be acknowledged then. States not given (pushed) are read."""
+        state = state or await self.rws.ctrlstate()
         if state in ("emergencystop", "emergencystopreset", "guardstop", "motoroff"):
             raise SafetyStop(f"the controller is in {state}: motion stopped (motors are never restarted for you)")
-        if await self.rws.execution() != "running":
+        if (execution or await self.rws.execution()) != "running":
             raise ControllerError("RAPID execution stopped while a command was running")
 
     async def _await_ack(self, task: str, seq: int, budget_s: float) -> None:
@@ -231,7 +241,9 @@ class RapidMailbox:
                 polled = now
             if now - start > budget_s:
                 raise CommunicationTimeout(f"{task}: acknowledgement of command {seq}", round(budget_s, 2))
-            if now - checked > self.cfg.state_check_s:
+            if live and w is not None and w.ctrlstate is not None and w.execution is not None:
+                await self.check_running(w.ctrlstate, w.execution)  # pushed: no request
+            elif now - checked > self.cfg.state_check_s:
                 await self.check_running()
                 checked = now
             if live and w is not None:
@@ -328,6 +340,14 @@ class RapidMailbox:
             "grip_force": format_num(round(force_n, 2)),
         }
         await self.send({c.tasks[arm]: TaskCommand(KIND_GRIPPER, payload)}, planned_s=1.0)
+
+    async def discard_pending(self) -> None:
+        """Mark every task's last command done (``ack_seq := cmd_seq``) while RAPID is stopped, so that restarting
+        RAPID never runs the command a stop interrupted again."""
+        for task in self.cfg.tasks.values():
+            cmd = await self._read_num(task, "cmd_seq")
+            await self._write(task, "ack_seq", format_num(cmd))
+            await self._write(task, "err_code", "0")
 
     async def beat(self) -> None:
         """One host heartbeat in every task: RAPID stops the arm when these stop arriving."""

@@ -148,7 +148,7 @@ async def test_grips_shake_and_recovery(rig):
 
 
 async def test_acknowledgements_are_pushed_and_a_dropped_socket_falls_back_to_polling(rig):
-    controller, _, robot = rig
+    controller, emulator, robot = rig
     watcher = robot.mailbox.watcher
     for _ in range(100):
         if watcher.live:
@@ -159,9 +159,22 @@ async def test_acknowledgements_are_pushed_and_a_dropped_socket_falls_back_to_po
     def ack_reads() -> int:
         return sum(r.method == "GET" and r.path.endswith("/ack_seq") for r in controller.requests)
 
-    before = ack_reads()
+    def panel_reads() -> int:
+        return sum(r.method == "GET" and r.path == "/rw/panel/ctrlstate" for r in controller.requests)
+
+    before, panel_before = ack_reads(), panel_reads()
+    emulator.time_scale = 0.05  # a motion that takes a while, so a polling driver would look at the panel
     await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))})
     assert ack_reads() - before <= 2  # the pending check, then the pushed event: no polling
+    assert panel_reads() == panel_before  # the panel and RAPID states are pushed too
+    emulator.time_scale = 0.0
+    emulator.faults.estop_after_s = 0.0
+    with pytest.raises(SafetyStop):  # seen from the pushed panel state
+        await robot.move({Arm.LEFT: Pose.top_down((0.43, 0.2, 0.15))})
+    controller.set_ctrlstate("motoron")  # the operator cleared the stop
+    await robot.reset()
+    sym = controller.state.symbols
+    assert sym[("T_ROB_L", "SGTM_Server", "ack_seq")] == sym[("T_ROB_L", "SGTM_Server", "cmd_seq")]
     await controller.drop_websockets()
     await robot.move({Arm.LEFT: Pose.top_down((0.44, 0.2, 0.15))})  # completes by polling meanwhile
     for _ in range(300):

@@ -2,7 +2,8 @@ MODULE SGTM_Server
     ! The SGTM command server: one copy runs in each motion task (T_ROB_L, T_ROB_R). The host writes a trajectory
     ! or a gripper command into the mailbox below through Robot Web Services, then bumps cmd_seq; main runs it and
     ! copies cmd_seq into ack_seq, with err_code 0 or the ERRNO that stopped it. Sequence numbers make the host's
-    ! retries safe: a command runs once per cmd_seq. If the host's heartbeat stops changing for heartbeat_timeout
+    ! retries safe: a command runs once per cmd_seq (after a stop, the host sets ack_seq to cmd_seq before it
+    ! restarts RAPID, so an interrupted command never resumes). If the host's heartbeat stops changing for heartbeat_timeout
     ! seconds the arm stops and stays stopped until the host recovers it (RAPID stop, reset PP, start).
     ! force_limit_n > 0 tightens motion supervision for the command (tune_per_n percent per newton, to calibrate
     ! on the robot); a stop by it is reported as 50204, the motion-supervision event.
