@@ -38,12 +38,14 @@ def to_observation(raw: RawFrame, cal: CameraCalibration, cfg: PhoXiConfig, stam
     tex = raw.intensity.astype(np.float32)
     xyz = None if raw.xyz_mm is None else raw.xyz_mm.astype(np.float32) / 1000.0
     depth = None if raw.depth_mm is None else raw.depth_mm.astype(np.float32) / 1000.0
+    conf = raw.confidence
     if cal.crop is not None and raw.shape == (k_full.height, k_full.width):
         u0, v0, w, h = cal.crop
         rows, cols = slice(v0, v0 + h), slice(u0, u0 + w)
         tex = tex[rows, cols]
         xyz = None if xyz is None else xyz[rows, cols]
         depth = None if depth is None else depth[rows, cols]
+        conf = None if conf is None else conf[rows, cols]
     if tex.shape != (k.height, k.width):
         raise CameraFault(
             f"PhoXi frame is {tex.shape[1]} x {tex.shape[0]}, the calibration expects {k.width} x {k.height}"
@@ -55,8 +57,9 @@ def to_observation(raw: RawFrame, cal: CameraCalibration, cfg: PhoXiConfig, stam
         xyz = np.stack([(u - k.cx) * depth / k.fx, (v - k.cy) * depth / k.fy, depth], axis=-1)
     z = xyz[..., 2]
     valid = np.isfinite(xyz).all(axis=-1) & (z > 0)
-    if raw.confidence is not None:
-        conf = raw.confidence if raw.confidence.shape == valid.shape else raw.confidence[: k.height, : k.width]
+    if conf is not None:
+        if conf.shape != valid.shape:
+            raise CameraFault(f"PhoXi confidence map is {conf.shape}, the frame {valid.shape}")
         valid &= conf > 0
     r, t = cal.T_base_camera[:3, :3], cal.T_base_camera[:3, 3]
     points = (np.where(valid[..., None], xyz, 0.0) @ r.T + t).astype(np.float32)

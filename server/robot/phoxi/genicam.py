@@ -39,6 +39,7 @@ class HarvestersBackend:
         self._ia: Any = None
         self._order: list[str] = []
         self._next_id = 0
+        self.discarded = 0  # late buffers dropped before a trigger
 
     def connect(self) -> None:
         self._h = self._factory()
@@ -68,6 +69,17 @@ class HarvestersBackend:
         self._ia.start()
 
     def trigger(self) -> int:
+        """Drop any buffer still queued (the late frame of a capture that timed out), then expose. Frames are
+        numbered here, since a GenTL producer's own buffer ids do not count triggers."""
+        while True:
+            try:
+                stale = self._ia.fetch(timeout=0.001)
+            except Exception as e:
+                if "timeout" in type(e).__name__.lower():
+                    break
+                raise
+            with stale:
+                self.discarded += 1
         self._ia.remote_device.node_map.TriggerSoftware.execute()
         self._next_id += 1
         return self._next_id
@@ -89,7 +101,7 @@ class HarvestersBackend:
                 intensity=np.asarray(inten.data, dtype=np.float32).reshape(h, w).copy(),
                 xyz_mm=np.asarray(rng.data, dtype=np.float32).reshape(int(rng.height), int(rng.width), 3).copy(),
                 depth_mm=None,
-                frame_id=int(getattr(b, "frame_id", self._next_id)),
+                frame_id=self._next_id,
                 timestamp_s=time.monotonic(),
                 confidence=None if conf is None else np.asarray(conf.data, dtype=np.uint8).reshape(h, w).copy(),
             )

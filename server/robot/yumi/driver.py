@@ -99,7 +99,8 @@ class YumiRobot:
 
     # ------------------------------------------------------------------ session
     async def preflight(self) -> None:
-        """Refuse to start unless the controller is in AUTO with motors on; install the command server."""
+        """Refuse to start unless the controller is in AUTO with motors on; install the command server; recover
+        RAPID if it is stopped, was stopped by a silent host, or holds a command no one is waiting for."""
         opmode = await self._call(self.rws.opmode())
         if opmode != "AUTO":
             raise SafetyStop(f"the controller is in {opmode}: turn the key to AUTO on the controller")
@@ -110,8 +111,17 @@ class YumiRobot:
                 "(the service never does it for you)"
             )
         await self._call(self.mailbox.install())
-        if await self._call(self.rws.execution()) != "running":
-            await self._call(self.rws.start_rapid())
+        running = await self._call(self.rws.execution()) == "running"
+        if not running or await self._call(self.mailbox.needs_recovery()):
+            await self._restart_rapid()
+
+    async def _restart_rapid(self) -> None:
+        """RAPID stopped, every interrupted or orphaned command discarded, program pointer to main, restarted."""
+        await self._call(self.rws.stop_rapid("qstop"))
+        async with self.rws.mastership():
+            await self._call(self.mailbox.discard_pending())  # an interrupted motion must never resume
+            await self._call(self.rws.reset_pp())
+        await self._call(self.rws.start_rapid())
 
     async def connect(self) -> None:
         await self.preflight()
@@ -120,13 +130,16 @@ class YumiRobot:
         self._heartbeat = asyncio.create_task(self._beat())
 
     async def close(self) -> None:
-        if self._heartbeat is not None:
-            self._heartbeat.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._heartbeat
-            self._heartbeat = None
-        await self.mailbox.unwatch()
-        await self.rws.close()
+        """Stop the heartbeat (RAPID then holds the arms) and the subscription, and log out."""
+        try:
+            if self._heartbeat is not None:
+                self._heartbeat.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await self._heartbeat
+                self._heartbeat = None
+            await self.mailbox.unwatch()
+        finally:
+            await self.rws.close()
 
     async def _beat(self) -> None:
         """The host heartbeat; a missed beat is not a fault here (RAPID acts on a silence, the next call sees it)."""
@@ -304,9 +317,7 @@ class YumiRobot:
         state = await self._call(self.rws.ctrlstate())
         if state != "motoron":
             raise SafetyStop(f"the controller is in {state}: clear it at the robot; the service never restarts motors")
-        await self._call(self.mailbox.discard_pending())  # the interrupted motion must not resume on restart
-        await self._call(self.rws.reset_pp())
-        await self._call(self.rws.start_rapid())
+        await self._restart_rapid()
         for arm in Arm:
             await self.set_grip(arm, Grip.OPEN)
         await self.home()

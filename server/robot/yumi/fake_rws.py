@@ -30,8 +30,9 @@ from server.robot.yumi.rws import RWS_REALM
 SESSION_COOKIE = "-http-session-"
 SUBPROTOCOL = "robapi2_subscription"
 ABBCX_COOKIE = "ABBCX"
-# PERS and VAR data of a module (CONST cannot be written): name and initial literal, if any
-_DECLARATION = re.compile(r"^\s*(?:PERS|VAR)\s+\w+\s+(\w+)\s*(?:\{\d+\})?\s*(?::=\s*([^;]+))?;", re.MULTILINE)
+# Data a module declares (CONST cannot be written): TASK or not, PERS or VAR, name, initial literal if any. A plain
+# PERS is one variable for every task that declares it; TASK PERS and VAR are per task.
+_DECLARATION = re.compile(r"^\s*(TASK\s+)?(PERS|VAR)\s+\w+\s+(\w+)\s*(?:\{\d+\})?\s*(?::=\s*([^;]+))?;", re.MULTILINE)
 _DIGEST_FIELD = re.compile(r'(\w+)=(?:"([^"]*)"|([^,\s]*))')
 # RWS status codes the fake answers with (negative, as the controller's are)
 CODE_NOT_MASTER = -1073445859
@@ -86,6 +87,7 @@ class FakeRwsController:
         self._fail_503 = 0
         self.delay_s = 0.0
         self._subscriptions: dict[str, tuple[list[str], asyncio.Queue[str]]] = {}
+        self._shared: set[tuple[str, str]] = set()  # (module, name) of plain PERS data
         self._sockets: dict[str, WebSocket] = {}
         self.subscriptions_made = 0
         self.on_symbol_write: list[Callable[[str, str, str, str], None]] = []
@@ -118,9 +120,14 @@ class FakeRwsController:
                 queue.put_nowait(_event(resource, kind, values))
 
     def set_symbol(self, task: str, module: str, name: str, literal: str) -> None:
-        """Change a RAPID variable as RAPID itself would, notifying its subscribers."""
-        self.state.symbols[(task, module, name)] = literal
-        self._notify(f"/rw/rapid/symbol/data/RAPID/{task}/{module}/{name};value", "rap-value-ev", {"value": literal})
+        """Change a RAPID variable as RAPID itself would (a plain PERS in every task that declares it), notifying
+        its subscribers."""
+        tasks = [task]
+        if (module, name) in self._shared:
+            tasks = [t for (t, m, n) in self.state.symbols if (m, n) == (module, name)] or [task]
+        for t in tasks:
+            self.state.symbols[(t, module, name)] = literal
+            self._notify(f"/rw/rapid/symbol/data/RAPID/{t}/{module}/{name};value", "rap-value-ev", {"value": literal})
 
     def set_ctrlstate(self, state: str) -> None:
         self.state.ctrlstate = state
@@ -358,7 +365,14 @@ class FakeRwsController:
                 return self._error(400, CODE_NOT_ALLOWED, "not a RAPID module")
             name = m.group(1).decode()
             self.state.modules[task].add(name)
-            for sym, literal in _DECLARATION.findall(text.decode()):
+            for task_kw, kind, sym, literal in _DECLARATION.findall(text.decode()):
+                shared = kind == "PERS" and not task_kw
+                if shared:
+                    self._shared.add((name, sym))
+                    known = [v for (t, m, n), v in self.state.symbols.items() if (m, n) == (name, sym)]
+                    if known:  # another task declared it first: one variable, its value kept
+                        self.state.symbols[(task, name, sym)] = known[0]
+                        continue
                 self.state.symbols[(task, name, sym)] = literal.strip() or "0"
         elif action == "unloadmod":
             self.state.modules[task].discard(form.get("module", ""))

@@ -111,7 +111,7 @@ class AckWatcher:
     async def stop(self) -> None:
         if self._task is not None:
             self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
+            with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._task
             self._task = None
         self.live = False
@@ -124,17 +124,15 @@ class AckWatcher:
     async def _run(self) -> None:
         m = self.mailbox
         names = {f"/rw/rapid/symbol/data/RAPID/{t}/{m.cfg.module}/ack_seq;value": t for t in m.cfg.tasks.values()}
-        panel = ["/rw/panel/ctrlstate", "/rw/rapid/execution;ctrlexecstate"]
+        # high priority is for PERS data and IO only; the panel and RAPID's state go at medium
+        resources = [(r, 2) for r in names] + [("/rw/panel/ctrlstate", 1), ("/rw/rapid/execution;ctrlexecstate", 1)]
         while True:
+            sub = None
             try:
-                sub = await m.rws.subscribe([*names, *panel], priority=2)
-            except RobotFault:
-                await asyncio.sleep(m.cfg.resubscribe_s)
-                continue
-            self.subscriptions += 1
-            self.live = True
-            try:
+                sub = await m.rws.subscribe(resources)
+                self.subscriptions += 1
                 self.ctrlstate, self.execution = await m.rws.ctrlstate(), await m.rws.execution()
+                self.live = True
                 async for ev in sub:
                     task = names.get(ev.resource)
                     value = ev.values.get("value", "")
@@ -148,10 +146,14 @@ class AckWatcher:
                         continue
                     done, self._changed = self._changed, asyncio.Event()
                     done.set()
+            except (RobotFault, ValueError, OSError):
+                pass  # the mailbox polls meanwhile; try again
             finally:
                 self.live = False
-                with contextlib.suppress(Exception):
-                    await asyncio.shield(sub.close())
+                self.ctrlstate = self.execution = None  # never trusted once the socket is gone
+                if sub is not None:
+                    with contextlib.suppress(Exception):
+                        await asyncio.shield(sub.close())
             await asyncio.sleep(m.cfg.resubscribe_s)
 
 
@@ -190,7 +192,7 @@ class RapidMailbox:
     async def installed_version(self, task: str) -> int | None:
         try:
             return int(await self._read_num(task, "server_version"))
-        except ControllerError:
+        except (ControllerError, RapidLiteralError):
             return None
 
     async def install(self) -> bool:
@@ -241,10 +243,11 @@ class RapidMailbox:
                 polled = now
             if now - start > budget_s:
                 raise CommunicationTimeout(f"{task}: acknowledgement of command {seq}", round(budget_s, 2))
-            if live and w is not None and w.ctrlstate is not None and w.execution is not None:
+            pushed = live and w is not None and w.ctrlstate is not None and w.execution is not None
+            if pushed and w is not None:
                 await self.check_running(w.ctrlstate, w.execution)  # pushed: no request
-            elif now - checked > self.cfg.state_check_s:
-                await self.check_running()
+            if now - checked > (self.cfg.watched_poll_s if pushed else self.cfg.state_check_s):
+                await self.check_running()  # while pushed, a slow safety net against a lost event
                 checked = now
             if live and w is not None:
                 await w.wait(self.cfg.state_check_s)
@@ -340,6 +343,14 @@ class RapidMailbox:
             "grip_force": format_num(round(force_n, 2)),
         }
         await self.send({c.tasks[arm]: TaskCommand(KIND_GRIPPER, payload)}, planned_s=1.0)
+
+    async def needs_recovery(self) -> bool:
+        """Whether a task holds an unacknowledged command (its host is gone) or was stopped by a silent host."""
+        for task in self.cfg.tasks.values():
+            cmd, ack = await self._read_num(task, "cmd_seq"), await self._read_num(task, "ack_seq")
+            if cmd != ack or int(await self._read_num(task, "err_code")) == ERR_HEARTBEAT:
+                return True
+        return False
 
     async def discard_pending(self) -> None:
         """Mark every task's last command done (``ack_seq := cmd_seq``) while RAPID is stopped, so that restarting

@@ -8,6 +8,7 @@ are retried on 503 and timeouts; writes are serialised and never retried, since 
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import random
 import re
@@ -101,19 +102,19 @@ class RwsSubscription:
         self._client = client
         self.location = location
         self._ws = ws
+        self._pending: collections.deque[RwsEvent] = collections.deque()  # one message can carry several events
 
     def __aiter__(self) -> RwsSubscription:
         return self
 
     async def __anext__(self) -> RwsEvent:
-        while True:
+        while not self._pending:
             try:
                 message = await self._ws.recv()
             except websockets.ConnectionClosed:
                 raise StopAsyncIteration from None
-            events = parse_events(message if isinstance(message, str) else message.decode())
-            if events:
-                return events[0]
+            self._pending.extend(parse_events(message if isinstance(message, str) else message.decode()))
+        return self._pending.popleft()
 
     async def close(self) -> None:
         await self._ws.close()
@@ -213,7 +214,10 @@ class RwsClient:
             else:
                 if r.status_code != 503 or last:
                     self._check("GET", path, r)
-                    return dict(r.json()) if r.content else {}
+                    try:
+                        return dict(r.json()) if r.content else {}
+                    except ValueError as e:
+                        raise ControllerError(f"RWS GET {path}: the reply is not JSON") from e
             await asyncio.sleep(self.cfg.retry_backoff_s * 2**attempt * (0.5 + random.random()))
         raise AssertionError("unreachable")
 
@@ -225,13 +229,14 @@ class RwsClient:
         self._check("POST", path, r)
         return r
 
-    async def subscribe(self, resources: Sequence[str], priority: int = 1) -> RwsSubscription:
-        """Subscribe to resources (priority 0 low, 1 medium, 2 high: IO and PERS only) and open the event socket
-        with the session's cookies."""
+    async def subscribe(self, resources: Sequence[str | tuple[str, int]], priority: int = 1) -> RwsSubscription:
+        """Subscribe to resources, each with its priority or ``priority`` (0 low, 1 medium, 2 high: IO and PERS
+        data only), and open the event socket with the session's cookies."""
         form: dict[str, Any] = {"resources": [str(i) for i in range(1, len(resources) + 1)]}
-        for i, res in enumerate(resources, 1):
+        for i, item in enumerate(resources, 1):
+            res, prio = item if isinstance(item, tuple) else (item, priority)
             form[str(i)] = res
-            form[f"{i}-p"] = str(priority)
+            form[f"{i}-p"] = str(prio)
         async with self._write_lock:
             r = await self._send("POST", "/subscription", data=form)
         self._check("POST", "/subscription", r)

@@ -77,7 +77,7 @@ async def test_a_late_frame_of_a_timed_out_capture_is_discarded():
     harvester.wait_delivered(1)  # frame 1 arrives late
     harvester.acquirer.latency_s = 0.0
     obs = await cam.capture()
-    assert obs.frame_id == 2 and cam.discarded_late == 1
+    assert obs.frame_id == 2 and cam.backend.discarded == 1  # dropped before the new exposure
     await cam.close()
 
 

@@ -195,3 +195,22 @@ async def test_a_guard_stop_and_a_singularity_stop_are_typed(rig):
     with pytest.raises(SafetyStop, match="guardstop"):
         await robot.move({Arm.LEFT: Pose.top_down((0.44, 0.2, 0.15))})
     assert controller.state.ctrlstate == "guardstop"
+
+
+async def test_connecting_recovers_rapid_from_an_orphaned_command_or_a_silent_host():
+    controller, emulator = _fake()
+    async with serve(controller.app) as url:
+        async with YumiRobot(_cfg(url)):
+            pass  # installs the server
+        sym = controller.state.symbols
+        sym[("T_ROB_L", "SGTM_Server", "cmd_seq")] = "7"  # a command a crashed host left behind
+        sym[("T_ROB_R", "SGTM_Server", "err_code")] = "-2"  # RAPID stopped the right arm: the host went silent
+        stops_before = sum(r.query.get("action") == "stop" for r in controller.requests)
+        async with YumiRobot(_cfg(url)) as robot:
+            assert sym[("T_ROB_L", "SGTM_Server", "ack_seq")] == "7"  # discarded, never run
+            assert sym[("T_ROB_R", "SGTM_Server", "err_code")] == "0"
+            assert controller.state.execution == "running"
+            assert sum(r.query.get("action") == "stop" for r in controller.requests) > stops_before
+            assert emulator.commands == []
+            await robot.move({Arm.LEFT: Pose.top_down((0.42, 0.2, 0.15))})
+        emulator.cancel_motions()

@@ -36,7 +36,7 @@ async def test_install_loads_the_shipped_module_once_into_both_tasks(rig):
     assert controller.state.modules == {"T_ROB_L": {"SGTM_Server"}, "T_ROB_R": {"SGTM_Server"}}
     assert controller.state.files["sgtm_server.mod"].decode() == module_text()
     assert controller.state.execution == "running" and controller.state.master is None
-    assert mailbox.version == module_version(module_text()) == 2
+    assert mailbox.version == module_version(module_text()) == 3
     assert await mailbox.install() is False  # the right version is there: nothing reloaded
     assert sum(r.query.get("action") == "loadmod" for r in controller.requests) == 2
 
@@ -129,3 +129,13 @@ async def test_heartbeats_reach_both_tasks(rig):
 
 def test_joint_targets_written_are_what_the_arm_reads_back():
     assert JointTarget.parse(JointTarget.from_urdf(NICE).literal()).to_urdf() == pytest.approx(NICE, abs=1e-6)
+
+
+async def test_each_task_has_its_own_mailbox(rig):
+    controller, emulator, mailbox = rig  # the fake shares plain PERS between tasks, as RAPID does
+    await mailbox.move({Arm.LEFT: _path(3)}, tcp_mps=0.2, wrist_rps=1.0, planned_s=1.0)
+    sym = controller.state.symbols
+    assert sym[("T_ROB_L", "SGTM_Server", "cmd_seq")] == "1"
+    assert sym[("T_ROB_R", "SGTM_Server", "cmd_seq")] == "0"  # the right arm was not woken
+    assert emulator.commands == [("T_ROB_L", 1)]
+    assert sym[("T_ROB_R", "SGTM_Server", "sgtm_tasks")] == sym[("T_ROB_L", "SGTM_Server", "sgtm_tasks")]

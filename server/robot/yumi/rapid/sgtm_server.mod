@@ -5,22 +5,24 @@ MODULE SGTM_Server
     ! retries safe: a command runs once per cmd_seq (after a stop, the host sets ack_seq to cmd_seq before it
     ! restarts RAPID, so an interrupted command never resumes). If the host's heartbeat stops changing for heartbeat_timeout
     ! seconds the arm stops and stays stopped until the host recovers it (RAPID stop, reset PP, start).
+    ! The mailbox is TASK PERS: each motion task has its own (a plain PERS would be one variable for both arms);
+    ! only the task list of SyncMoveOn is shared.
     ! force_limit_n > 0 tightens motion supervision for the command (tune_per_n percent per newton, to calibrate
     ! on the robot); a stop by it is reported as 50204, the motion-supervision event.
-    PERS num server_version:=2;
-    PERS num cmd_seq:=0;
-    PERS num ack_seq:=0;
-    PERS num cmd_kind:=0;
-    PERS num n_pts:=0;
-    PERS num err_code:=0;
-    PERS num grip_cmd:=0;
-    PERS num grip_mm:=0;
-    PERS num grip_force:=0;
-    PERS num host_heartbeat:=0;
-    PERS num heartbeat_timeout:=2;
-    PERS num force_limit_n:=0;
-    PERS num tune_per_n:=5;
-    PERS tooldata sgtm_tcp:=[TRUE,[[0,0,132.5],[1,0,0,0]],[0.262,[7.8,11.9,50.7],[1,0,0,0],0.00022,0.00024,0.00009]];
+    TASK PERS num server_version:=3;
+    TASK PERS num cmd_seq:=0;
+    TASK PERS num ack_seq:=0;
+    TASK PERS num cmd_kind:=0;
+    TASK PERS num n_pts:=0;
+    TASK PERS num err_code:=0;
+    TASK PERS num grip_cmd:=0;
+    TASK PERS num grip_mm:=0;
+    TASK PERS num grip_force:=0;
+    TASK PERS num host_heartbeat:=0;
+    TASK PERS num heartbeat_timeout:=2;
+    TASK PERS num force_limit_n:=0;
+    TASK PERS num tune_per_n:=5;
+    TASK PERS tooldata sgtm_tcp:=[TRUE,[[0,0,132.5],[1,0,0,0]],[0.262,[7.8,11.9,50.7],[1,0,0,0],0.00022,0.00024,0.00009]];
     PERS tasks sgtm_tasks{2}:=[["T_ROB_L"],["T_ROB_R"]];
     VAR jointtarget traj{64};
     VAR speeddata spd{64};
@@ -48,7 +50,7 @@ MODULE SGTM_Server
         ClkReset hb_clock;
         ClkStart hb_clock;
         WHILE TRUE DO
-            WaitUntil cmd_seq<>ack_seq\PollRate:=0.01;
+            WaitUntil cmd_seq<>ack_seq\PollRate:=0.04;
             IF err_code<>ERR_HEARTBEAT THEN
                 err_code:=0;
                 TEST cmd_kind
@@ -67,11 +69,13 @@ MODULE SGTM_Server
     ENDPROC
 
     PROC sgtm_supervise()
+        VAR num tune:=100;
         IF force_limit_n>0 THEN
-            MotionSup\On\TuneValue:=Max(1,Min(300,force_limit_n*tune_per_n));
-        ELSE
-            MotionSup\On\TuneValue:=100;
+            tune:=force_limit_n*tune_per_n;
+            IF tune<1 tune:=1;
+            IF tune>300 tune:=300;
         ENDIF
+        MotionSup\On\TuneValue:=tune;
     ENDPROC
 
     PROC sgtm_move()
