@@ -14,6 +14,8 @@ from server.core import Arm
 from server.robot.faults import RobotFault
 from server.robot.lab_config import LabConfig
 from server.robot.phoxi.calibration import CalibrationError, CameraCalibration
+from server.robot.yumi.gate import ReachGate
+from server.robot.yumi.kinematics import YumiKinematics
 from server.robot.yumi.mailbox import RapidMailbox
 from server.robot.yumi.rws import RwsAuthError, RwsClient
 
@@ -175,9 +177,6 @@ async def _camera_checks(cfg: LabConfig, harvester_factory: Callable[[], Any] | 
 def _box_check(cfg: LabConfig) -> Check:
     """Most of a grid over the box (5 cm above its floor) must be within some arm's reach. A rectangle cannot follow
     the reach's rounded edge, and the gate refuses its unreachable corners anyway."""
-    from server.robot.yumi.gate import ReachGate
-    from server.robot.yumi.kinematics import YumiKinematics
-
     gate = ReachGate(YumiKinematics(cfg.yumi.kinematics))
     box = cfg.yumi.safety.boxes[Arm.LEFT]
     z = box.z_m[0] + 0.05

@@ -74,9 +74,13 @@ class HilWorld:
         future: asyncio.Future[tuple[int, JointTarget]] = asyncio.get_running_loop().create_future()
         self._waiting[arm] = (poses, future)
         try:
-            return await asyncio.wait_for(asyncio.shield(future), SYNC_WAIT_S + 600.0)
-        finally:
-            self._waiting.pop(arm, None)
+            return await asyncio.wait_for(asyncio.shield(future), SYNC_WAIT_S)
+        except TimeoutError:
+            waiting = self._waiting.get(arm)
+            if waiting is not None and waiting[1] is future:  # the other half never came: move this arm alone
+                del self._waiting[arm]
+                return (await self._run({arm: poses}, force_limit_n, {arm: targets[-1]}))[arm]
+            return await future  # the other half came and is moving both arms
 
     def _last(self, arm: Arm, poses: list[Pose]) -> JointTarget:
         kin = self.kinematics[arm.value]

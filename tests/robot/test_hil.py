@@ -92,3 +92,39 @@ async def test_a_trial_launched_through_the_service_runs_on_sgtm_hil_serve(tmp_p
     finally:
         hil.terminate()
         hil.wait(30)
+
+
+class _RecordingRobot:
+    """Stands in for the simulated robot: records each motion's arms."""
+
+    def __init__(self) -> None:
+        self.moves: list[set] = []
+
+    async def move(self, paths, force_limit=None):
+        from server.core import MotionResult
+
+        self.moves.append(set(paths))
+        return MotionResult(True, False, 0.1, {a: p[-1] for a, p in paths.items()})
+
+
+@pytest.mark.parametrize("both", [True, False])
+async def test_synchronised_halves_move_together_or_alone_when_the_other_never_comes(monkeypatch, both):
+    import numpy as np
+
+    from server.core import Arm
+    from server.robot import hil
+    from server.robot.yumi.kinematics import L_NICE_STATE, R_NICE_STATE
+    from server.robot.yumi.literals import JointTarget
+
+    monkeypatch.setattr(hil, "SYNC_WAIT_S", 0.2)
+    robot = _RecordingRobot()
+    world = hil.HilWorld(robot)
+    left = [JointTarget.from_urdf(L_NICE_STATE)]
+    right = [JointTarget.from_urdf(R_NICE_STATE)]
+    halves = [world.move("T_ROB_L", left, 0.0, sync=True)]
+    if both:
+        halves.append(world.move("T_ROB_R", right, 0.0, sync=True))
+    results = await asyncio.gather(*halves)
+    assert all(code == 0 for code, _ in results)
+    assert robot.moves == ([{Arm.LEFT, Arm.RIGHT}] if both else [{Arm.LEFT}])
+    np.testing.assert_allclose(results[0][1].to_urdf(), L_NICE_STATE, atol=1e-6)

@@ -11,7 +11,7 @@ from server.robot.phoxi.phoxi_api import PhoXiApiBackend
 
 
 class PhoXiTimeoutError(Exception):
-    pass
+    """The name phoxi-api gives its timeout (the backend matches on it)."""
 
 
 class _Settings:

@@ -97,7 +97,7 @@ async def test_mastership_is_released_when_the_block_fails_and_refused_when_held
         fake.hold_mastership_elsewhere()
         with pytest.raises(RwsError, match="held by another client"):
             async with rws.mastership():
-                pass
+                pytest.fail("mastership was granted while another client held it")
 
 
 async def test_joint_targets_and_the_event_log(fake):
