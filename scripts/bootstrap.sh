@@ -34,6 +34,11 @@ if ! "$PY" -c 'import venv, ensurepip' >/dev/null 2>&1; then
   apt_install python3.11-venv
 fi
 
+# open3d (a dependency) loads libusb-1.0 at import
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  apt_install libusb-1.0-0
+fi
+
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi

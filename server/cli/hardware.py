@@ -1,5 +1,5 @@
 """``sgtm doctor`` (the lab's hardware checked, one line per check, each with its fix), ``sgtm hil serve`` (the
-hardware-in-the-loop simulator) and ``sgtm bench hardware``."""
+hardware-in-the-loop simulator), ``sgtm bench hardware`` and ``sgtm bench pointcloud``."""
 
 from __future__ import annotations
 
@@ -51,6 +51,17 @@ def _bench_hardware(args: argparse.Namespace) -> int:
 
 
 FAULTS = "estop | estop@SECONDS | supervision@SECONDS | rws503"
+
+
+def _bench_pointcloud(args: argparse.Namespace) -> int:
+    from server.bench.pointcloud import describe, run
+    from server.cli.output import print_figures, step_bar
+
+    if args.repeats < 1 or args.flying < 0:
+        raise CliError("--repeats must be at least 1 and --flying at least 0")
+    with step_bar(not args.json, "bench pointcloud", total=4) as step:
+        out = run(args.repeats, args.seed, args.flying, step)
+    return print_figures(out, describe, args.json)
 
 
 def _parse_fault(text: str | None) -> tuple[str, float | None] | None:
@@ -139,3 +150,10 @@ def register(sub, bench) -> None:
     bh.add_argument("--cap", type=float, default=120.0, help="the HIL trial's time cap (s)")
     bh.add_argument("--json", action="store_true")
     bh.set_defaults(func=_bench_hardware)
+
+    bp = bench.add_parser("pointcloud", help="NumPy against open3d: table plane, outliers, voxels, the stop crop")
+    bp.add_argument("--repeats", type=int, default=5)
+    bp.add_argument("--seed", type=int, default=0)
+    bp.add_argument("--flying", type=int, default=2000, help="flying pixels added for the outlier test")
+    bp.add_argument("--json", action="store_true")
+    bp.set_defaults(func=_bench_pointcloud)

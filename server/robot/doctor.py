@@ -10,7 +10,8 @@ from typing import Any
 import httpx
 import numpy as np
 
-from server.core import Arm
+from server.core import Arm, Observation
+from server.pointcloud import fit_plane
 from server.robot.faults import RobotFault
 from server.robot.lab_config import LabConfig
 from server.robot.phoxi.calibration import CalibrationError, CameraCalibration
@@ -22,6 +23,11 @@ from server.robot.yumi.rws import RwsAuthError, RwsClient
 GRIPPER_CALIBRATED = {Arm.LEFT: "hand_StatusCalibrated_L", Arm.RIGHT: "hand_StatusCalibrated_R"}
 BOX_GRID = 5  # points per side of the workspace box checked against the arms' reach
 BOX_REACHABLE = 0.75  # a box mostly out of reach is misconfigured (units, frame); its corners may lie beyond
+# The table must be the plane z = 0 of the base frame: grasp heights and the stop condition's crop assume it. A
+# calibration off by more than these moves a pinch by a jaw's depth or tilts the table across the workspace.
+TABLE_HEIGHT_MM = 10.0
+TABLE_TILT_DEG = 2.0
+TABLE_MIN_INLIERS = 0.3  # of the valid points: less and the dominant plane is not the table
 
 
 @dataclass(frozen=True)
@@ -159,6 +165,7 @@ async def _camera_checks(cfg: LabConfig, harvester_factory: Callable[[], Any] | 
                 f"frame {obs.frame_id}: {obs.depth.shape[1]} x {obs.depth.shape[0]}, {valid:.0%} valid depth",
             )
         )
+        out.append(_table_check(obs, cfg))
     except RobotFault as e:
         out.append(
             Check(
@@ -172,6 +179,28 @@ async def _camera_checks(cfg: LabConfig, harvester_factory: Callable[[], Any] | 
         with contextlib.suppress(Exception):  # a camera that never connected has nothing to close
             await cam.close()
     return out
+
+
+def _table_check(obs: Observation, cfg: LabConfig) -> Check:
+    """The table plane seen through the calibration (RANSAC on the frame) against z = 0 of the base frame."""
+    fix = "redo the camera-to-robot calibration: the table should be the plane z = 0 of the robot base frame"
+    try:
+        plane = fit_plane(obs.points)
+    except ValueError as e:
+        return Check("table plane", False, str(e), fix)
+    box = cfg.yumi.safety.boxes[Arm.LEFT]
+    cx, cy = (box.x_m[0] + box.x_m[1]) / 2, 0.0
+    height_mm = plane.height_at(cx, cy) * 1e3
+    ok = (
+        plane.inlier_fraction >= TABLE_MIN_INLIERS
+        and abs(height_mm) <= TABLE_HEIGHT_MM
+        and plane.tilt_deg <= TABLE_TILT_DEG
+    )
+    detail = (
+        f"{height_mm:+.1f} mm at ({cx:.2f}, {cy:.2f}) m, tilted {plane.tilt_deg:.2f} deg, "
+        f"{plane.inlier_fraction:.0%} of the points on it (limits {TABLE_HEIGHT_MM:g} mm, {TABLE_TILT_DEG:g} deg)"
+    )
+    return Check("table plane", ok, detail, "" if ok else fix)
 
 
 def _box_check(cfg: LabConfig) -> Check:

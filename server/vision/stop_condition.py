@@ -87,6 +87,26 @@ def crop_corners(
     return np.array([g + x * f + y * lateral + np.array([0.0, 0.0, z]) for x in xs for y in ys for z in zs])
 
 
+def crop_mask(
+    frame: Frame, gripper: np.ndarray, front: np.ndarray, cfg: StopConditionConfig = StopConditionConfig()
+) -> tuple[np.ndarray, np.ndarray]:
+    """The valid pixels whose points lie in the box of ``crop_corners`` (H x W), and every pixel's height
+    relative to the gripper (m). On the organized frame: ``sgtm bench pointcloud`` measured it against open3d's
+    oriented-box crop (docs/pointcloud.md)."""
+    f, lateral = _frame_axes(front)
+    rel = frame.points.astype(np.float64) - np.asarray(gripper, dtype=np.float64)
+    x, y, z = rel @ f, rel @ lateral, rel[..., 2]
+    in_crop = (
+        frame.valid
+        & (x >= cfg.crop_front_offset_m)
+        & (x <= cfg.crop_front_offset_m + cfg.crop_length_m)
+        & (np.abs(y) <= cfg.crop_width_m / 2)
+        & (z <= 0.0)
+        & (z >= -cfg.crop_depth_m)
+    )
+    return in_crop, z
+
+
 def evaluate(
     frame: Frame,
     gripper: np.ndarray,
@@ -116,17 +136,7 @@ def evaluate(
                     near.append(d)
         if near:
             return StopResult(StopDecision.ENDPOINT, 0, (), knot_needed, dense_needed, min(near))
-    f, lateral = _frame_axes(front)
-    rel = frame.points.astype(np.float64) - g
-    x, y, z = rel @ f, rel @ lateral, rel[..., 2]
-    in_crop = (
-        frame.valid
-        & (x >= cfg.crop_front_offset_m)
-        & (x <= cfg.crop_front_offset_m + cfg.crop_length_m)
-        & (np.abs(y) <= cfg.crop_width_m / 2)
-        & (z <= 0.0)
-        & (z >= -cfg.crop_depth_m)
-    )
+    in_crop, z = crop_mask(frame, g, front, cfg)
     n_points = int(np.count_nonzero(in_crop))
     components: list[int] = []
     if n_points:

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from server.core import Observation, RobotState
+from server.pointcloud import CloudConfig, voxel_downsample
 
 SceneUpdate = dict[str, Any]
 log = logging.getLogger("sgtm.viz")
@@ -28,16 +29,23 @@ class FeedConfig:
     cable_stride: int = 2  # every n-th simulated cable vertex (a 2.3 m rod at ~1 cm spacing)
     lift_search_px: int = 6  # a detection on a pixel without depth takes the nearest valid pixel this close
     raised_m: float = 0.003  # points this far above the table (z = 0) are drawn in the cable colour
+    # One point per 8 mm cube, so the cable dangling near the camera is not drawn denser than the table: ~17 k
+    # points for a 1032 x 772 frame. NumPy, not open3d: open3d is faster per cloud (docs/pointcloud.md) but its
+    # import costs every trial worker ~1 s and 220 MB for one cloud every few seconds.
+    voxel_m: float | None = 0.008
 
 
 CABLE_RGB = np.array([255, 140, 20], dtype=np.float32)
 
 
-def downsample_cloud(obs: Observation, max_points: int, raised_m: float = 0.003) -> tuple[np.ndarray, np.ndarray]:
-    """Valid points of a capture on a regular pixel grid (N x 3 float32) and colours (N x 3 uint8): the
-    intensity, lifted so the dark table stays visible, and points above the table tinted like the cable."""
+def downsample_cloud(
+    obs: Observation, max_points: int, raised_m: float = 0.003, voxel_m: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Valid points of a capture (N x 3 float32) with colours (N x 3 uint8): the intensity, lifted so the dark
+    table stays visible, and points above the table tinted like the cable. One point per ``voxel_m`` cube when
+    given, else a regular pixel grid; then every k-th point, so at most ``max_points``."""
     valid = int(np.count_nonzero(obs.depth > 0))
-    stride = max(1, int(np.ceil(np.sqrt(valid / max(max_points, 1)))))
+    stride = 1 if voxel_m else max(1, int(np.ceil(np.sqrt(valid / max(max_points, 1)))))
     depth = obs.depth[::stride, ::stride]
     keep = depth > 0
     pts = obs.points[::stride, ::stride][keep].astype(np.float32)
@@ -45,7 +53,15 @@ def downsample_cloud(obs: Observation, max_points: int, raised_m: float = 0.003)
     rgb = np.repeat((70.0 + 0.7 * g)[:, None], 3, axis=1)
     raised = pts[:, 2] > raised_m
     rgb[raised] = 0.35 * rgb[raised] + 0.65 * CABLE_RGB
-    return pts, np.clip(rgb, 0, 255).astype(np.uint8)
+    colors = np.clip(rgb, 0, 255).astype(np.uint8)
+    if voxel_m:
+        pts, voxel_colors = voxel_downsample(pts, colors, CloudConfig(voxel_m=voxel_m))
+        assert voxel_colors is not None
+        colors = voxel_colors
+    if len(pts) > max_points:
+        step = int(np.ceil(len(pts) / max_points))
+        pts, colors = pts[::step], colors[::step]
+    return pts, colors
 
 
 def lift(obs: Observation, px: Any, search_px: int) -> list[float] | None:
@@ -109,7 +125,9 @@ class SceneFeed:
         up: SceneUpdate = {"t": float(event.get("t", 0.0)), "type": kind}
         if obs is not None:
             self._obs = {obs.frame_id: obs}  # detections refer to the capture just before them
-            up["cloud"] = await asyncio.to_thread(downsample_cloud, obs, self.cfg.max_cloud_points, self.cfg.raised_m)
+            up["cloud"] = await asyncio.to_thread(
+                downsample_cloud, obs, self.cfg.max_cloud_points, self.cfg.raised_m, self.cfg.voxel_m
+            )
         last = self._obs.get(int(event.get("frame_id", -1)))
         if kind == "perceived" and last is not None:
             up["detections"] = await asyncio.to_thread(self._detections, event, last)

@@ -56,3 +56,8 @@ def test_hil_serve_names_a_bad_fault():
     for fault, needle in (("bogus", "expected estop"), ("supervision", "needs @SECONDS"), ("estop@soon", "a number")):
         res = run("hil", "serve", "--fault", fault)
         assert res.returncode == 2 and needle in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+def test_bench_pointcloud_names_bad_arguments():
+    res = run("bench", "pointcloud", "--repeats", "0")
+    assert res.returncode == 2 and "--repeats must be at least 1" in res.stderr and "Traceback" not in res.stderr

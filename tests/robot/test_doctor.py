@@ -16,9 +16,10 @@ from server.robot.yumi.rws import RwsClient, RwsConfig
 W, H, F = 64, 48, 60.0
 
 
-def _calibration(path, **over) -> None:
+def _calibration(path, height_m: float = 1.2, **over) -> None:
+    """The fake PhoXi looks straight down at a plane 1.2 m away: at this height the plane is the table z = 0."""
     cal = {
-        "T_base_camera": [[0, -1, 0, 0.45], [-1, 0, 0, 0], [0, 0, -1, 1.25], [0, 0, 0, 1]],
+        "T_base_camera": [[0, -1, 0, 0.45], [-1, 0, 0, 0], [0, 0, -1, height_m], [0, 0, 0, 1]],
         "intrinsics": {"fx": F, "fy": F, "cx": W / 2, "cy": H / 2},
         "image_shape": [H, W],
         "date": "2026-12-01",
@@ -26,9 +27,9 @@ def _calibration(path, **over) -> None:
     path.write_text(json.dumps(cal))
 
 
-def _config(tmp_path, url: str, box_x=(0.15, 0.55), password="robotics") -> LabConfig:
+def _config(tmp_path, url: str, box_x=(0.15, 0.55), password="robotics", camera_height_m=1.2) -> LabConfig:
     host, port = url.removeprefix("http://").split(":")
-    _calibration(tmp_path / "cal.json")
+    _calibration(tmp_path / "cal.json", camera_height_m)
     return LabConfig.from_dict(
         {
             "yumi": {"host": host, "port": int(port), "password": password},
@@ -67,10 +68,20 @@ async def test_a_ready_rig_passes_every_check(tmp_path, ready):
         "gripper calibration",
         "calibration file",
         "camera frame",
+        "table plane",
         "workspace box",
     ]
     assert all(c.ok for c in checks), [c.line() for c in checks if not c.ok]
     assert "64 x 48" in _by_name(checks)["camera frame"].detail
+    assert "0.0 mm at (0.35, 0.00) m" in _by_name(checks)["table plane"].detail
+
+
+async def test_a_calibration_that_puts_the_table_off_z0_fails_the_table_check(tmp_path, ready):
+    _, url = ready
+    cfg = _config(tmp_path, url, camera_height_m=1.23)
+    checks = _by_name(await run_checks(cfg, lambda: FakeHarvester(plane_scene(W, H, 1200.0, F))))
+    table = checks["table plane"]
+    assert not table.ok and "+30.0 mm" in table.detail and "calibration" in table.fix
 
 
 async def test_each_problem_is_named_with_its_fix(tmp_path, ready):

@@ -9,7 +9,7 @@ from server.robot.sim_session import build_sim_session
 from server.sgtm.context import frame_of
 from server.sgtm.events import Captured, Perceived, StopChecked
 from server.vision.backends import make
-from server.viz.snapshot import FeedConfig, SceneFeed, lift
+from server.viz.snapshot import FeedConfig, SceneFeed, downsample_cloud, lift
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +48,18 @@ async def test_a_capture_and_its_detections_become_a_3d_scene(session) -> None:
         assert np.min(np.linalg.norm(ends[:, :2] - np.asarray(p)[:2], axis=1)) < 0.04
     for k in det["knots"]:
         assert all(0.005 <= s <= 0.5 for s in k["size"]) and k["class"]
+
+
+async def test_the_voxel_grid_spaces_points_evenly_and_keeps_the_cap(session) -> None:
+    obs = await session.camera.capture()
+    pts, rgb = downsample_cloud(obs, 50_000, voxel_m=0.008)
+    cells = np.floor(pts / 0.008).astype(np.int64)
+    assert len(np.unique(cells, axis=0)) >= 0.95 * len(pts)  # about one point per 8 mm cube
+    assert rgb.dtype == np.uint8 and rgb.shape == pts.shape
+    capped, _ = downsample_cloud(obs, 2_000, voxel_m=0.008)
+    assert len(capped) <= 2_000
+    strided, _ = downsample_cloud(obs, 2_000)  # without a voxel size: the pixel grid
+    assert len(strided) <= 2_000
 
 
 async def test_a_stop_check_carries_its_crop(session) -> None:

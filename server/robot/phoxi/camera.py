@@ -1,8 +1,9 @@
 """The PhoXi as a ``DepthCamera``: a blocking backend on its own thread, frames converted to an ``Observation``.
 
 Millimetres become metres with 0 for invalid pixels; the texture becomes gamma-corrected 8-bit gray; the
-organized cloud is put in the robot base frame with the calibration's ``T_base_camera``; the calibration's crop
-is applied. A frame that arrives after its capture timed out is recognised by its id and discarded.
+organized cloud is put in the robot base frame with the calibration's ``T_base_camera``, its flying pixels
+marked invalid; the calibration's crop is applied. A frame that arrives after its capture timed out is
+recognised by its id and discarded.
 """
 
 from __future__ import annotations
@@ -11,12 +12,13 @@ import asyncio
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TypeVar
 
 import numpy as np
 
 from server.core import Observation
+from server.pointcloud import CloudConfig, outlier_mask
 from server.robot.faults import CameraFault
 from server.robot.phoxi.backend import BackendTimeout, PhoXiBackend, RawFrame
 from server.robot.phoxi.calibration import CameraCalibration
@@ -29,6 +31,10 @@ class PhoXiConfig:
     fetch_timeout_s: float = 10.0  # a full-resolution structured-light scan takes 1-3 s
     gamma: float = 2.2
     intensity_percentile: float = 99.5  # the texture's white point (robust to specular glints)
+    # Mixed pixels at depth edges that the confidence map let through become invalid (statistical outlier
+    # removal on the organized cloud, ~0.1-0.2 s a frame on two cores; docs/pointcloud.md)
+    remove_outliers: bool = True
+    cloud: CloudConfig = field(default_factory=CloudConfig)
 
 
 def to_observation(raw: RawFrame, cal: CameraCalibration, cfg: PhoXiConfig, stamp: float) -> Observation:
@@ -63,6 +69,8 @@ def to_observation(raw: RawFrame, cal: CameraCalibration, cfg: PhoXiConfig, stam
         valid &= conf > 0
     r, t = cal.T_base_camera[:3, :3], cal.T_base_camera[:3, 3]
     points = (np.where(valid[..., None], xyz, 0.0) @ r.T + t).astype(np.float32)
+    if cfg.remove_outliers:
+        valid &= ~outlier_mask(points, valid, cfg.cloud)
     points[~valid] = 0.0
     white = float(np.percentile(tex, cfg.intensity_percentile)) or 1.0
     gray = (np.clip(tex / white, 0.0, 1.0) ** (1.0 / cfg.gamma) * 255.0).astype(np.uint8)
