@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-labels bench-trials lint clean
+.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-labels bench-events bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -22,16 +22,21 @@ demo: setup
 test: setup
 	bash scripts/ensure_postgres.sh
 	bash scripts/ensure_chromium.sh
-	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q
+	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q --durations=25
 
 # Everyday work: everything but the long physics runs (marked slow); CI runs `make test`.
 test-fast: setup
 	bash scripts/ensure_postgres.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q -m "not slow"
 
-bench: setup bench-api bench-dashboard bench-labels
+bench: setup bench-api bench-dashboard bench-labels bench-events
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
+	$(BIN)/sgtm bench pointcloud
+
+bench-events: setup
+	bash scripts/ensure_postgres.sh
+	$(BIN)/sgtm bench events --database-url $${SGTM_TEST_PG_URL:-postgresql://postgres:postgres@127.0.0.1:5432/test}
 
 bench-api: setup
 	command -v wrk >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk; }

@@ -43,6 +43,6 @@ if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
 .venv/bin/python -m pip install -q --upgrade pip 'setuptools>=77' wheel
-.venv/bin/python -m pip install -q -e '.[dev,ml]'
+.venv/bin/python -m pip install -q -e '.[dev,ml,ray]'
 touch .venv/.installed
 echo "bootstrap: environment ready in .venv"

@@ -3,7 +3,6 @@ routers under /api with OpenAPI at /api/docs, the dashboard pages and the 3-D vi
 
 from __future__ import annotations
 
-import asyncio
 import gc
 import logging
 from collections.abc import AsyncIterator
@@ -37,10 +36,11 @@ from server.db.engine import make_engine, make_sessionmaker
 from server.db.migrate import upgrade_async
 from server.db.models import Role, User
 from server.jobs.bus import EventBus
-from server.jobs.robot_backend import LabRobot, RobotBackend
+from server.jobs.notify import broker_for
+from server.jobs.robot_backend import RobotBackend, robot_backend_of
 from server.jobs.runner import JobRunner
-from server.robot.lab_config import LabConfig
-from server.viz.live import VizHub
+from server.jobs.worker import shut_down
+from server.viz.live import ViewConfig, VizHub
 
 log = logging.getLogger("sgtm")
 
@@ -81,8 +81,7 @@ async def _import_shipped_models(sm, settings: Settings, announce=print) -> None
 
 def create_app(settings: Settings | None = None, *, robot: RobotBackend | None = None, announce=print) -> FastAPI:
     settings = settings or Settings()
-    if robot is None and settings.backend == "robot" and settings.robot_config is not None:
-        robot = LabRobot(LabConfig.load(settings.robot_config))
+    robot = robot or robot_backend_of(settings)
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -96,8 +95,12 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         if settings.shipped_models:
             await _import_shipped_models(sm, settings, announce)
         bus = EventBus()
-        viz = VizHub() if settings.viewer and settings.run_jobs else None
+        viz = VizHub(ViewConfig(host=settings.viewer_host)) if settings.viewer and settings.run_jobs else None
         runner = JobRunner(sm, settings, bus, robot, viz) if settings.run_jobs else None
+        credentials = CredentialCache()
+        broker = broker_for(settings.db_url, bus, on_auth=credentials.clear)
+        if broker is not None:
+            await broker.start()
         app.state.services = Services(
             settings,
             engine,
@@ -107,8 +110,9 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
             LoginThrottle(settings.login_max_failures, settings.login_window_s),
             commits,
             ResponseCache(commits),
-            CredentialCache(),
+            credentials,
             viz,
+            broker=broker,
         )
         if runner is not None:
             await runner.start()
@@ -116,11 +120,7 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         try:
             yield
         finally:
-            if runner is not None:
-                await runner.stop()
-            if viz is not None:
-                await asyncio.to_thread(viz.close_all)
-            await engine.dispose()
+            await shut_down(runner, viz, broker, engine)
 
     app = FastAPI(
         title="SGTM cable untangling",

@@ -28,8 +28,18 @@ class Settings(BaseSettings):
     worker_nice: int = Field(10, ge=0, le=19)  # simulation processes yield the CPU to the API
     cancel_grace_s: float = Field(60.0, gt=0)  # wall time a cancelled trial gets to reach a safe point
     batch_priority: int = 10  # batch trials queue behind single launches (lower runs first)
-    run_jobs: bool = True  # False: a web-only process; its jobs wait for a service process that runs jobs
+    run_jobs: bool = True  # False: a web-only process (sgtm serve --no-runner); workers run its jobs
+    # What this process's runner takes: sim (simulated trials, label sets), train (training, model suggestions),
+    # robot (robot trials; one at a time across all workers, enforced in the database)
+    job_kinds: tuple[Literal["sim", "train", "robot"], ...] = ("sim", "train", "robot")
+    worker_name: str | None = Field(None, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")  # names the jobs it runs
+    # The simulator behind the robot backend interface, for a robot slot without a robot (demos and tests of
+    # the one-robot rule); never on a service with a lab config
+    robot_standin: bool = False
+    worker_alive_file: Path | None = None  # sgtm worker touches it every 10 s while its runner runs (health checks)
     viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
+    # where a worker's viser servers listen, for web processes elsewhere to relay: keep it on a private network
+    viewer_host: str = "127.0.0.1"
     label_lease_s: float = Field(600.0, gt=0)  # an image opened for labelling is held for its labeller this long
     # the models that ship in the package enter the registry on first start (each active where its role has none)
     shipped_models: bool = True
@@ -49,6 +59,14 @@ class Settings(BaseSettings):
                 f"heartbeat_s ({self.heartbeat_s:g}) must be at most half of stale_after_s "
                 f"({self.stale_after_s:g}), or live jobs would be recovered as dead"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _one_robot_source(self) -> Settings:
+        if self.robot_standin and self.robot_config is not None:
+            raise ValueError("robot_standin and robot_config exclude each other: a lab's robot is never simulated")
+        if not self.job_kinds:
+            raise ValueError("job_kinds must name at least one of sim, train, robot")
         return self
 
     @property

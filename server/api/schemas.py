@@ -192,6 +192,7 @@ class TrialOut(BaseModel):
     clock_s: float
     result: dict[str, Any] | None
     failure_modes: list[str] = Field(description="effective modes: automatic ones not overridden, plus operators'")
+    worker: str | None = Field(None, description="the worker that runs or ran the latest attempt: [name@]host:pid")
 
 
 class TrialPage(BaseModel):

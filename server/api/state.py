@@ -12,6 +12,7 @@ from server.api.throttle import LoginThrottle
 from server.api.viewer_tickets import ViewerTickets
 from server.config import Settings
 from server.jobs.bus import EventBus
+from server.jobs.notify import AUTH, PgBroker
 from server.jobs.runner import JobRunner
 from server.viz.live import VizHub
 
@@ -29,3 +30,10 @@ class Services:
     credentials: CredentialCache
     viz: VizHub | None = None
     tickets: ViewerTickets = field(default_factory=ViewerTickets)
+    broker: PgBroker | None = None  # notices between processes (PostgreSQL)
+
+    def credentials_changed(self) -> None:
+        """After a commit that revokes or changes access: every process's cached credentials are dropped."""
+        self.credentials.clear()
+        if self.broker is not None:
+            self.broker.send(AUTH, "")

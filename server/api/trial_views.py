@@ -36,6 +36,7 @@ def trial_out(t: Trial, modes: list[str]) -> TrialOut:
         clock_s=t.clock_s,
         result=t.result,
         failure_modes=modes,
+        worker=j.worker_id,
     )
 
 

@@ -11,31 +11,45 @@ from server.bench import trial_log
 from server.core import Tightness, TrialSpec
 from server.core.provenance import code_version
 from server.jobs.composition import run_sim_trial_sync
+from server.jobs.ray_batch import Lost
 from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
 from server.sgtm.protocol import protocol, tables
 
 
 def run(
-    specs: list[TrialSpec], workers: int, progress: Callable[[dict], None] | None = None, log: Path | None = None
-) -> list[dict]:
-    """Run trials in worker processes; each finished trial is appended to ``log`` (JSON lines) at once."""
+    specs: list[TrialSpec],
+    workers: int,
+    progress: Callable[[dict], None] | None = None,
+    log: Path | None = None,
+    ray: str | None = None,
+) -> tuple[list[dict], list[Lost]]:
+    """Run trials in worker processes, or as tasks on the Ray cluster at ``ray`` (``local``: one started here);
+    each finished trial is appended to ``log`` (JSON lines) at once. Returns the rows and the trials Ray lost
+    (after a retry); lost trials are not logged, so a resume runs them again."""
     rows: list[dict] = []
     if not specs:
-        return rows
+        return rows, []
     code = code_version()
+
+    def finished(row: dict) -> None:
+        if code is not None:
+            row["code"] = code
+        rows.append(row)
+        if log is not None:
+            trial_log.append(log, row)
+        if progress is not None:
+            progress(row)
+
+    if ray is not None:
+        from server.jobs import ray_batch
+
+        return rows, ray_batch.run(specs, ray, workers, finished)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(run_sim_trial_sync, s) for s in specs]
         for f in as_completed(futures):
-            row = f.result()
-            if code is not None:
-                row["code"] = code
-            rows.append(row)
-            if log is not None:
-                trial_log.append(log, row)
-            if progress is not None:
-                progress(row)
-    return rows
+            finished(f.result())
+    return rows, []
 
 
 def _fmt_rate(r: dict) -> str:

@@ -28,6 +28,14 @@ def add_db_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+FLAGS = {"worker_name": "--name", "job_kinds": "--kinds"}  # settings whose flag is not their own name
+
+
+def _flag(loc: tuple) -> str:
+    key = "_".join(map(str, loc[:1]))
+    return FLAGS.get(key) or "--" + "-".join(map(str, loc)).replace("_", "-")
+
+
 def service_settings(args: argparse.Namespace):
     """The service's settings from the flags of ``add_db_arguments`` (and ``sgtm serve``'s), checked: a bad value
     is a CliError naming its flag."""
@@ -46,15 +54,16 @@ def service_settings(args: argparse.Namespace):
             "backend": getattr(args, "backend", None),
             "workers": getattr(args, "workers", None),
             "robot_config": getattr(args, "robot_config", None),
+            "run_jobs": False if getattr(args, "no_runner", False) else None,
+            "job_kinds": getattr(args, "kinds", None),
+            "worker_name": getattr(args, "name", None),
         }.items()
         if v is not None
     }
     try:
         settings = Settings(**over)
     except ValidationError as e:
-        raise CliError(
-            "; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: {err['msg']}" for err in e.errors())
-        ) from None
+        raise CliError("; ".join(f"{_flag(err['loc'])}: {err['msg']}" for err in e.errors())) from None
     try:
         normalise_url(settings.db_url)
     except Exception as e:

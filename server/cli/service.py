@@ -33,8 +33,16 @@ def _serve(args: argparse.Namespace) -> int:
 
     settings = service_settings(args)
     _check_port(settings.host, settings.port)
-    if settings.backend == "robot" and settings.robot_config is None:
-        raise CliError("--backend robot needs --robot-config lab.toml (docs/hardware.md describes the file)")
+    if (
+        settings.backend == "robot"
+        and settings.robot_config is None
+        and settings.run_jobs
+        and not settings.robot_standin
+    ):
+        raise CliError(
+            "--backend robot needs --robot-config lab.toml (docs/hardware.md describes the file), or --no-runner "
+            "with a robot worker (sgtm worker --kinds robot --robot-config lab.toml)"
+        )
     if settings.robot_config is not None:
         from server.robot.lab_config import LabConfig, LabConfigError
 
@@ -46,9 +54,10 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
     shown = "localhost" if settings.host in ("127.0.0.1", "::1") else settings.host
     db = "SQLite in " + str(settings.data_dir) if settings.database_url is None else "PostgreSQL"
+    jobs = f"{settings.workers} simulation workers" if settings.run_jobs else "no job runner: sgtm worker runs jobs"
     print(
         f"sgtm: serving on http://{shown}:{settings.port}/  (API docs: http://{shown}:{settings.port}/api/docs; "
-        f"backend {settings.backend}; {settings.workers} simulation workers; {db})",
+        f"backend {settings.backend}; {jobs}; {db})",
         flush=True,
     )
     uvicorn.run(
@@ -58,6 +67,33 @@ def _serve(args: argparse.Namespace) -> int:
         log_level=args.log_level,
         timeout_graceful_shutdown=10,
     )
+    return 0
+
+
+def _kinds(text: str) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(k.strip() for k in text.split(",") if k.strip()))
+    bad = [k for k in names if k not in ("sim", "train", "robot")]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"{', '.join(bad) or 'nothing'}: the kinds are sim, train and robot")
+    return names
+
+
+def _worker(args: argparse.Namespace) -> int:
+    import asyncio
+    import logging
+
+    from server.jobs.worker import run_worker
+
+    settings = service_settings(args)
+    if settings.robot_config is not None:
+        from server.robot.lab_config import LabConfig, LabConfigError
+
+        try:
+            LabConfig.load(settings.robot_config)
+        except LabConfigError as e:
+            raise CliError(str(e)) from e
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    asyncio.run(run_worker(settings, announce=lambda m: print(m, flush=True)))
     return 0
 
 
@@ -127,6 +163,17 @@ def _bench_api(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_events(args: argparse.Namespace) -> int:
+    from server.bench.events import describe, run
+    from server.cli.output import print_figures, step_bar
+
+    if args.events < 1 or args.rate <= 0:
+        raise CliError("--events must be at least 1 and --rate positive")
+    with step_bar(not args.json, "bench events") as step:
+        out = run(args.database_url, args.events, args.rate, step)
+    return print_figures(out, describe, args.json)
+
+
 def _bench_dashboard(args: argparse.Namespace) -> int:
     from server.bench.dashboard import describe, run
 
@@ -155,8 +202,20 @@ def register(sub, bench) -> None:
     sv.add_argument("--backend", choices=("sim", "robot"), help="default sim; robot: a YuMi + PhoXi is attached")
     sv.add_argument("--robot-config", type=Path, help="the lab config (TOML) of the YuMi and PhoXi (--backend robot)")
     sv.add_argument("--workers", type=int, help="simulated trials in parallel (default 2)")
+    sv.add_argument(
+        "--no-runner", action="store_true", help="serve only: `sgtm worker` processes on the same database run jobs"
+    )
     sv.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
     sv.set_defaults(func=_serve)
+
+    wk = sub.add_parser("worker", help="run jobs without the web server (many workers share one PostgreSQL)")
+    add_db_arguments(wk)
+    wk.add_argument("--kinds", type=_kinds, help="what it takes, comma-separated: sim,train,robot (default all)")
+    wk.add_argument("--slots", dest="workers", type=int, help="simulated trials in parallel (default 2)")
+    wk.add_argument("--name", help="names the jobs it runs in their worker id (letters, digits, . _ -)")
+    wk.add_argument("--robot-config", type=Path, help="the lab config (TOML) of the YuMi and PhoXi it drives")
+    wk.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
+    wk.set_defaults(func=_worker)
 
     db = sub.add_parser("db", help="database commands").add_subparsers(dest="db_command", required=True)
     up = db.add_parser("upgrade", help="apply the Alembic migrations")
@@ -187,6 +246,16 @@ def register(sub, bench) -> None:
     )
     ba.add_argument("--json", action="store_true")
     ba.set_defaults(func=_bench_api)
+
+    be = bench.add_parser("events", help="delay from a worker's commit to another process's SSE client")
+    be.add_argument("--events", type=int, default=200)
+    be.add_argument("--rate", type=float, default=10.0, help="events per second")
+    be.add_argument(
+        "--database-url",
+        help="a PostgreSQL server to measure beside SQLite (the bench works in a scratch database and drops it)",
+    )
+    be.add_argument("--json", action="store_true")
+    be.set_defaults(func=_bench_events)
 
     bd = bench.add_parser("dashboard", help="trial-page event latency in Chromium, and the trials list at 500 trials")
     bd.add_argument("--trials", type=int, default=2, help="trials watched with and without the 3-D view, each")

@@ -121,6 +121,7 @@ def _bench_trials(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from server.bench import trial_log, trials
+    from server.jobs.ray_batch import RayUnavailable
 
     try:
         tiers = sorted({int(t) for t in args.tiers.split(",")})
@@ -171,15 +172,23 @@ def _bench_trials(args: argparse.Namespace) -> int:
         bar.update(1)
 
     try:
-        rows = trials.run(todo, args.workers, progress, log)
+        rows, lost = trials.run(todo, args.workers, progress, log, ray=args.ray)
+    except RayUnavailable as e:
+        raise CliError(str(e)) from e
     finally:
         bar.close()
+    for gone in lost:
+        s = gone.spec
+        print(
+            f"interrupted: tier {s.tier} seed {s.seed} was lost twice on Ray ({gone.error}); --resume reruns it",
+            file=sys.stderr,
+        )
     t = trials.tables(done + rows)  # the whole log
     if args.json:
         print(json.dumps(t))
     else:
         print("\n".join(trials.describe(t)))
-    return 0
+    return 1 if lost else 0
 
 
 def _trials_report(args: argparse.Namespace) -> int:
@@ -205,7 +214,12 @@ def register(sub, bench) -> None:
     bt.add_argument("--seed", type=int, default=0)
     bt.add_argument("--policy", default="sgtm1")
     bt.add_argument("--perception", default="classical")
-    bt.add_argument("--workers", type=int, default=2, help="worker processes")
+    bt.add_argument("--workers", type=int, default=2, help="worker processes (with --ray local: the cluster's CPUs)")
+    bt.add_argument(
+        "--ray",
+        metavar="ADDRESS|local",
+        help="run each trial as a Ray task on the cluster at ADDRESS, or on one started here (pip install 'sgtm[ray]')",
+    )
     bt.add_argument("--time-cap", type=float, help="override the paper's per-tier caps (s of trial time)")
     bt.add_argument("--log", help="append each finished trial to this JSON-lines file")
     bt.add_argument(

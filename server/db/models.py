@@ -123,12 +123,25 @@ class ApiToken(Base):
     user: Mapped[User] = relationship(lazy="joined")
 
 
+ONE_RUNNING_ROBOT = "kind = 'robot_trial' AND status = 'running'"
+
+
 class Job(Base):
     """A unit of work for the runner, claimed atomically: a trial (sim_trial, robot_trial) or the generation of a
     simulated label set (label_set)."""
 
     __tablename__ = "jobs"
-    __table_args__ = (Index("ix_jobs_status_priority", "status", "priority", "id"),)
+    __table_args__ = (
+        Index("ix_jobs_status_priority", "status", "priority", "id"),
+        # One robot, so one running robot trial across every worker: the database refuses a second claim
+        Index(
+            "uq_jobs_one_running_robot",
+            "kind",
+            unique=True,
+            sqlite_where=text(ONE_RUNNING_ROBOT),
+            postgresql_where=text(ONE_RUNNING_ROBOT),
+        ),
+    )
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[JobKind] = mapped_column(_enum(JobKind, "job_kind"))
     status: Mapped[JobStatus] = mapped_column(_enum(JobStatus, "job_status"), default=JobStatus.QUEUED)
@@ -178,6 +191,9 @@ class Trial(Base):
     current_primitive: Mapped[str | None] = mapped_column(String(32))
     clock_s: Mapped[float] = mapped_column(Float, default=0.0)
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    # The live 3-D view, wherever its worker runs: {"url": "ws://host:port", "state": "live" | "closing",
+    # "worker": id}; None when there is none. The web process's relay connects to it.
+    viewer: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     job: Mapped[Job] = relationship(lazy="joined")
     batch: Mapped[Batch | None] = relationship(back_populates="trials", lazy="raise")
 

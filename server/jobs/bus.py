@@ -1,18 +1,28 @@
-"""In-process notification that a trial has new events, so live streams wake at once instead of polling."""
+"""Notification that a trial has new events, so live streams wake at once instead of polling: in process, and
+through ``outbox`` to other processes (``server.jobs.notify`` on PostgreSQL)."""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
 from collections import defaultdict
+from collections.abc import Callable
 
 
 class EventBus:
     def __init__(self) -> None:
         self._waiters: dict[int, set[asyncio.Event]] = defaultdict(set)
         self._versions: dict[int, int] = defaultdict(int)
+        self.outbox: Callable[[int], None] | None = None  # sends each publish to the other processes
 
     def publish(self, trial_id: int) -> None:
+        """Call after the commit of what is announced: local waiters wake, and so do other processes'."""
+        self.deliver(trial_id)
+        if self.outbox is not None:
+            self.outbox(trial_id)
+
+    def deliver(self, trial_id: int) -> None:
+        """Wake this process's waiters (for a notice that came from another process)."""
         self._versions[trial_id] += 1
         for ev in self._waiters.get(trial_id, ()):
             ev.set()

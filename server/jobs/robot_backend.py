@@ -3,9 +3,11 @@ no driver attached a robot trial fails with a message saying so, instead of pret
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 from typing import Any, Protocol
 
+from server.config import Settings
 from server.robot.faults import RobotFault
 from server.robot.lab_config import LabConfig
 from server.robot.phoxi.calibration import CalibrationError
@@ -26,6 +28,26 @@ class NoRobot:
 
     async def open(self, spec: dict) -> RobotSession:
         raise RobotUnavailable("no robot is attached: the YuMi and PhoXi drivers are not configured on this service")
+
+
+def robot_backend_of(settings: Settings) -> RobotBackend | None:
+    """The robot a process's settings attach: the lab's (``robot_config``), the simulator stand-in, or none."""
+    if settings.robot_config is not None:
+        return LabRobot(LabConfig.load(settings.robot_config))
+    if settings.robot_standin:
+        return SimulatorStandIn()
+    return None
+
+
+class SimulatorStandIn:
+    """The simulator behind the robot backend interface: robot trials run on a simulated YuMi and PhoXi for the
+    trial's (tier, seed), so the one-robot slot can be exercised without a robot (``robot_standin``)."""
+
+    async def open(self, spec: dict[str, Any]) -> RobotSession:
+        from server.core import TrialSpec
+        from server.robot.sim_session import build_sim_session
+
+        return await asyncio.to_thread(build_sim_session, TrialSpec(tier=spec["tier"], seed=spec["seed"]))
 
 
 class LabRobot:

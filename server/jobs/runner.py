@@ -6,12 +6,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import socket
 from collections.abc import Coroutine
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.ext.asyncio import async_sessionmaker
 
 from server.config import Settings
@@ -26,6 +27,13 @@ from server.viz.live import VizHub
 
 log = logging.getLogger("sgtm.jobs")
 WORKER_KINDS = (JobKind.SIM_TRIAL, JobKind.LABEL_SET)  # the kinds that run in worker processes
+# what each name of ``Settings.job_kinds`` takes, in the order the claim loop asks for them
+KIND_GROUPS: dict[str, tuple[JobKind, ...]] = {
+    "robot": (JobKind.ROBOT_TRIAL,),
+    "sim": (JobKind.SIM_TRIAL, JobKind.LABEL_SET),
+    "train": (JobKind.TRAIN, JobKind.SUGGEST),
+}
+CLAIM_ORDER = (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET, JobKind.TRAIN, JobKind.SUGGEST)
 
 
 @dataclass
@@ -76,7 +84,9 @@ class JobRunner:
     ) -> None:
         self.sm, self.settings, self.bus, self.viz = sm, settings, bus, viz
         self.robot = robot or NoRobot()
-        self.worker_id = store.worker_id()
+        self.worker_id = store.worker_id(settings.worker_name)
+        taken = {k for name in settings.job_kinds for k in KIND_GROUPS[name]}
+        self.kinds = tuple(k for k in CLAIM_ORDER if k in taken)
         self.running: dict[int, _Running] = {}
         self._wake = asyncio.Event()
         self._tasks: list[asyncio.Task] = []
@@ -144,6 +154,7 @@ class JobRunner:
         for r in rec:
             trial_id = await self._trial_of(r.job_id)
             if trial_id is not None:
+                await self._set_viewer(trial_id, None)  # its worker and viser server are gone
                 ing = TrialIngest(self.sm, self.bus, self.data_dir, trial_id, r.attempt)
                 await ing.note(
                     f"worker {r.previous_worker} died during attempt {r.attempt}: "
@@ -164,7 +175,7 @@ class JobRunner:
     async def _claim_loop(self) -> None:
         while not self._stopping:
             claimed = False
-            for kind in (JobKind.ROBOT_TRIAL, JobKind.SIM_TRIAL, JobKind.LABEL_SET, JobKind.TRAIN, JobKind.SUGGEST):
+            for kind in self.kinds:
                 while self.slots(kind) > 0:
                     try:
                         job_id = await store.claim(self.sm, kind, self.worker_id)
@@ -304,11 +315,22 @@ class JobRunner:
         if self.viz is None:
             return False
         try:
-            await asyncio.to_thread(self.viz.open, r.trial)
+            scene = await asyncio.to_thread(self.viz.open, r.trial)
             r.viewing = True
+            host = self.settings.viewer_host
+            if host in ("0.0.0.0", "::"):
+                host = socket.gethostname()
+            await self._set_viewer(r.trial, {"url": f"ws://{host}:{scene.port}", "state": "live"})
         except Exception:  # the 3-D view is a convenience: a trial runs without it
             log.exception("trial %s: could not start its 3-D view", r.trial)
         return r.viewing
+
+    async def _set_viewer(self, trial_id: int, viewer: dict[str, Any] | None) -> None:
+        """Tell every web process where the trial's live view is (or that it is closing, or gone)."""
+        if viewer is not None:
+            viewer = {**viewer, "worker": self.worker_id}
+        async with self.sm() as s, s.begin():
+            await s.execute(update(Trial).where(Trial.id == trial_id).values(viewer=viewer))
 
     def _close_view(self, r: _Running) -> None:
         """Write the recording and stop the view in the background, after the job's status is stored: a slow
@@ -319,10 +341,14 @@ class JobRunner:
         keep = self.recording_path(r.trial) if r.finished else None
 
         async def close() -> None:
+            with contextlib.suppress(Exception):  # only what web processes are told: the close goes on regardless
+                await self._set_viewer(r.trial, {"url": None, "state": "closing"})
             try:
                 await asyncio.to_thread(viz.close, r.trial, keep)
             except Exception:
                 log.exception("trial %s: could not save its 3-D recording", r.trial)
+            with contextlib.suppress(Exception):
+                await self._set_viewer(r.trial, None)
 
         task = asyncio.create_task(close(), name=f"view-close-{r.trial}")
         self._closing_views.add(task)

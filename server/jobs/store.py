@@ -9,21 +9,24 @@ from datetime import timedelta
 from typing import Any, cast
 
 from sqlalchemy import CursorResult, select, update
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
 
 from server.db.base import utcnow
 from server.db.models import Job, JobKind, JobStatus
 
 
-def worker_id() -> str:
-    """host:pid, so recovery can tell a dead local worker at once instead of waiting for its heartbeat to age."""
-    return f"{socket.gethostname()}:{os.getpid()}"
+def worker_id(name: str | None = None) -> str:
+    """``[name@]host:pid``: the name an operator gave the worker (``sgtm worker --name``), and host and pid so
+    recovery can tell a dead local worker at once instead of waiting for its heartbeat to age."""
+    where = f"{socket.gethostname()}:{os.getpid()}"
+    return f"{name}@{where}" if name else where
 
 
 def _local_worker_dead(wid: str | None) -> bool:
     if not wid or ":" not in wid:
         return False
-    host, _, pid = wid.rpartition(":")
+    host, _, pid = wid.rpartition("@")[2].rpartition(":")
     if host != socket.gethostname() or not pid.isdigit():
         return False
     if int(pid) == os.getpid():
@@ -39,7 +42,17 @@ def _local_worker_dead(wid: str | None) -> bool:
 
 async def claim(sm: async_sessionmaker, kind: JobKind, wid: str) -> int | None:
     """Take the next queued job of ``kind``: one UPDATE ... WHERE status='queued' RETURNING, so two claimers never
-    get the same job (on PostgreSQL the candidate row is also locked with SKIP LOCKED)."""
+    get the same job (on PostgreSQL the candidate row is also locked with SKIP LOCKED). A robot trial is refused
+    while another runs anywhere: the ``uq_jobs_one_running_robot`` index allows one running robot row."""
+    try:
+        return await _claim(sm, kind, wid)
+    except IntegrityError:
+        if kind != JobKind.ROBOT_TRIAL:
+            raise
+        return None  # another worker's robot trial is running
+
+
+async def _claim(sm: async_sessionmaker, kind: JobKind, wid: str) -> int | None:
     async with sm() as s, s.begin():
         pick = (
             select(Job.id)

@@ -12,6 +12,7 @@ from server.db.base import Base
 from server.db.engine import make_engine
 
 config = context.config
+MIGRATION_LOCK = 7_417_001  # the advisory lock key that serialises migrations on PostgreSQL
 target_metadata = Base.metadata
 
 
@@ -44,7 +45,14 @@ async def run_online() -> None:
                 # cascade to the rows that reference it. The pragma only takes effect outside a transaction.
                 await conn.exec_driver_sql("PRAGMA foreign_keys=OFF")
                 await conn.commit()
-            await conn.run_sync(_run_sync)
+            if conn.dialect.name == "postgresql":
+                # Services and workers all migrate on start, and replicas start together: one at a time. The lock
+                # lives in the transaction the migrations then run in (Alembic joins it), so the commit frees it.
+                await conn.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK})")
+                await conn.run_sync(_run_sync)
+                await conn.commit()
+            else:
+                await conn.run_sync(_run_sync)
             if conn.dialect.name == "sqlite":
                 await conn.exec_driver_sql("PRAGMA foreign_keys=ON")
                 await conn.commit()

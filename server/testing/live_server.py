@@ -1,5 +1,5 @@
-"""A real ``sgtm serve`` process in a fresh data directory: for the API benchmark and for the tests that need
-uvicorn, streaming, or a kill -9."""
+"""A real ``sgtm serve`` process in a fresh data directory, and real ``sgtm worker`` processes beside it: for the
+API benchmark and for the tests that need uvicorn, streaming, several processes, or a kill -9."""
 
 from __future__ import annotations
 
@@ -25,11 +25,8 @@ def free_port() -> int:
 
 
 @dataclass
-class LiveServer:
+class _Process:
     proc: subprocess.Popen
-    url: str
-    log: Path
-    data_dir: Path
 
     def children(self) -> list[int]:
         out = subprocess.run(["pgrep", "-P", str(self.proc.pid)], capture_output=True, text=True).stdout
@@ -47,6 +44,13 @@ class LiveServer:
     def kill9(self) -> None:
         os.kill(self.proc.pid, signal.SIGKILL)
         self.proc.wait(10)
+
+
+@dataclass
+class LiveServer(_Process):
+    url: str
+    log: Path
+    data_dir: Path
 
     def token(self) -> dict[str, str]:
         """An admin bearer header."""
@@ -66,6 +70,7 @@ def start(
     env: dict | None = None,
     timeout_s: float = 90.0,
     cwd: Path | None = None,
+    extra_args: tuple[str, ...] = (),
 ) -> LiveServer:
     """Start ``sgtm serve`` on a free loopback port and wait until its health check answers."""
     port = free_port()
@@ -87,6 +92,7 @@ def start(
     ]
     if database_url:
         cmd += ["--database-url", database_url]
+    cmd += list(extra_args)
     full_env = {
         **os.environ,
         "SGTM_ADMIN_PASSWORD": ADMIN_PASSWORD,
@@ -107,6 +113,42 @@ def start(
         time.sleep(0.2)
     proc.kill()
     raise RuntimeError(f"sgtm serve did not answer within {timeout_s} s:\n{log.read_text()}")
+
+
+@dataclass
+class LiveWorker(_Process):
+    name: str
+    log: Path
+
+
+def start_worker(
+    data_dir: Path,
+    database_url: str,
+    name: str,
+    *,
+    kinds: str = "sim",
+    slots: int = 1,
+    env: dict | None = None,
+    timeout_s: float = 90.0,
+) -> LiveWorker:
+    """Start ``sgtm worker`` on the database and data directory a ``start(..., extra_args=("--no-runner",))``
+    server uses, and wait until it takes jobs."""
+    data_dir.mkdir(parents=True, exist_ok=True)
+    log = data_dir / f"worker-{name}.log"
+    cmd = [sys.executable, "-m", "server.cli", "worker", "--data-dir", str(data_dir), "--database-url", database_url]
+    cmd += ["--kinds", kinds, "--slots", str(slots), "--name", name, "--log-level", "warning"]
+    full_env = {**os.environ, "SGTM_HEARTBEAT_S": "1", "SGTM_SHIPPED_MODELS": "false", **(env or {})}
+    fh = open(log, "ab")  # noqa: SIM115 - the process owns it
+    proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=full_env)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"sgtm worker exited with {proc.returncode}:\n{log.read_text()}")
+        if ": taking " in log.read_text():
+            return LiveWorker(proc, name, log)
+        time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError(f"sgtm worker did not start within {timeout_s} s:\n{log.read_text()}")
 
 
 def wait_for(predicate, timeout_s: float, what: str, every_s: float = 0.3):

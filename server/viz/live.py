@@ -31,6 +31,9 @@ class ViewConfig:
     replay_speedup: float = 1.0  # recorded sleeps are trial-clock seconds times this
     max_queued: int = 64  # updates waiting to be drawn; beyond this new ones are dropped (the view falls behind)
     close_wait_s: float = 30.0  # how long closing waits for queued updates to be drawn
+    # Where the viser servers listen: loopback, or a worker's address on a network the deployment keeps private
+    # (the service's relay is the only way in for browsers)
+    host: str = "127.0.0.1"
 
 
 class LiveScene:
@@ -38,7 +41,7 @@ class LiveScene:
 
     def __init__(self, trial_id: int, cfg: ViewConfig = ViewConfig()) -> None:
         self.trial_id, self.cfg = trial_id, cfg
-        self.server = viser.ViserServer(host="127.0.0.1", port=0, label=f"SGTM trial {trial_id}", verbose=False)
+        self.server = viser.ViserServer(host=cfg.host, port=0, label=f"SGTM trial {trial_id}", verbose=False)
         self.server.gui.configure_theme(show_share_button=False, show_logo=False, control_width="small")
         self.server.initial_camera.position = (-0.2, 0.0, 0.95)
         self.server.initial_camera.look_at = (0.45, 0.0, 0.0)

@@ -3,6 +3,8 @@ first admin."""
 
 from __future__ import annotations
 
+import asyncio
+
 import httpx
 from sqlalchemy import select
 
@@ -89,6 +91,31 @@ async def test_last_admin_cannot_be_demoted(api: Api) -> None:
         f"/api/users/{api.user_ids['admin']}", json={"role": "viewer"}, headers=api.auth("admin")
     )
     assert r.status_code == 409 and "last active admin" in r.json()["detail"]
+
+
+async def test_two_admins_demoting_each_other_at_once_leave_one_admin(api: Api) -> None:
+    c, admin = api.client, api.auth("admin")
+    other = await c.post(
+        "/api/users", json={"username": "admin2", "password": "admin2-password", "role": "admin"}, headers=admin
+    )
+    assert other.status_code == 201, other.text
+    s2, csrf2 = await api.session("admin2", "admin2-password")
+    first, second = api.user_ids["admin"], other.json()["id"]
+    for _ in range(4):  # each round races the two demotions; the database must let exactly one through
+        a, b = await asyncio.gather(
+            c.patch(f"/api/users/{second}", json={"role": "viewer"}, headers=admin),
+            s2.patch(f"/api/users/{first}", json={"role": "viewer"}, headers={"X-CSRF-Token": csrf2}),
+        )
+        assert sorted((a.status_code, b.status_code)) in ([200, 403], [200, 409]), (a.text, b.text)
+        if a.status_code == 200:  # the first admin demoted the second: it is the survivor
+            survivor, headers, loser = c, admin, second
+        else:
+            survivor, headers, loser = s2, {"X-CSRF-Token": csrf2}, first
+        users = (await survivor.get("/api/users", headers=headers)).json()
+        assert sum(u["role"] == "admin" and u["active"] for u in users) == 1
+        r = await survivor.patch(f"/api/users/{loser}", json={"role": "admin"}, headers=headers)  # the next round
+        assert r.status_code == 200, r.text
+    await s2.aclose()
 
 
 @ONLY_SQLITE

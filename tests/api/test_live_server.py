@@ -11,30 +11,13 @@ import numpy as np
 import pytest
 
 from server.testing.live_server import LiveServer, wait_for
+from tests.helpers.sse import read_sse
 
 pytestmark = pytest.mark.slow
 LIVE_SERVER_WORKERS = 2  # two trials at once: the stream test's and the cancel test's
 
 
-def _sse(client: httpx.Client, url: str, headers: dict, stop_after: int | None = None) -> list[dict]:
-    """Read server-sent events (id, event, data) until ``end`` or ``stop_after`` events."""
-    out: list[dict] = []
-    cur: dict = {}
-    with client.stream("GET", url, headers={**headers, "Accept": "text/event-stream"}, timeout=300) as r:
-        assert r.status_code == 200 and r.headers["content-type"].startswith("text/event-stream")
-        for line in r.iter_lines():
-            if not line:
-                if "event" in cur:
-                    out.append(cur)
-                    if cur["event"] == "end" or (stop_after and len(out) >= stop_after):
-                        return out
-                cur = {}
-            elif line.startswith(":"):
-                continue
-            else:
-                k, _, v = line.partition(": ")
-                cur[k] = v
-    return out
+_sse = read_sse
 
 
 def test_trial_streams_resumes_and_serves_frames(server: LiveServer) -> None:

@@ -190,3 +190,17 @@ def test_trial_rejects_bad_input_in_one_line():
     assert res.stderr.count("\n") == 1 and "perception backend" in res.stderr
     res = run("bench", "trials", "--tiers", "0,5", "--per-tier", "1")
     assert res.returncode == 2 and "tiers must be 0, 1 or 2" in res.stderr
+
+
+@pytest.mark.slow
+def test_bench_trials_on_a_local_ray_cluster_logs_each_trial(tmp_path):
+    log = tmp_path / "ray.jsonl"
+    args = ["bench", "trials", "--tiers", "0", "--per-tier", "1", "--time-cap", "5", "--workers", "1", "--json"]
+    res = run(*args, "--ray", "local", "--log", str(log))
+    assert res.returncode == 0, res.stderr
+    rows = [json.loads(x) for x in log.read_text().splitlines()]
+    assert len(rows) == 1 and rows[0]["spec"]["tier"] == 0 and rows[0]["result"]["actions"] >= 1
+    assert json.loads(res.stdout)  # the tables over the log
+    res = run(*args, "--ray", "127.0.0.1:1")
+    assert res.returncode == 2 and "cannot reach the Ray cluster at 127.0.0.1:1" in res.stderr
+    assert "Traceback" not in res.stderr

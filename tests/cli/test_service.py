@@ -108,3 +108,16 @@ def test_bench_api_reports_latency_percentiles() -> None:
 def test_bench_dashboard_rejects_bad_counts_in_one_line() -> None:
     res = run("bench", "dashboard", "--trials", "0")
     assert res.returncode == 2 and "--trials" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+def test_worker_and_no_runner_flags_name_their_problems(tmp_path) -> None:
+    res = run("worker", "--kinds", "sim,gpu", "--data-dir", str(tmp_path))
+    assert (
+        res.returncode == 2
+        and "gpu: the kinds are sim, train and robot" in res.stderr
+        and "Traceback" not in res.stderr
+    )
+    res = run("worker", "--name", "bad name!", "--data-dir", str(tmp_path))
+    assert res.returncode == 2 and "--name: String should match" in res.stderr and "Traceback" not in res.stderr
+    res = run("serve", "--backend", "robot", "--data-dir", str(tmp_path))
+    assert res.returncode == 2 and "--no-runner" in res.stderr

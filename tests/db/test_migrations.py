@@ -27,7 +27,7 @@ TABLES = {
     "images",
     "models",
 }
-HEAD = "0003"  # the model registry's revision: this test names it so a new one is noticed
+HEAD = "0005"  # the trial viewer address: this test names the head so a new revision is noticed
 
 
 async def _tables(url: str) -> set[str]:
@@ -110,3 +110,16 @@ def test_sqlite_runs_in_wal_mode_with_foreign_keys(db_url: str, tmp_path) -> Non
 
     assert asyncio.run(pragmas()) == ("wal", 1)
     assert sqlite3.connect(tmp_path / "sgtm.db").execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+
+
+def test_processes_that_migrate_at_once_take_turns_on_postgresql(pg_url: str) -> None:
+    """Replicas of a worker start together and each migrates on start: without the advisory lock two of four
+    concurrent upgrades failed creating the same tables."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "server.cli", "db", "upgrade", "--database-url", pg_url]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(4)]
+    outs = [p.communicate(timeout=180)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0] * 4, outs
+    assert current(pg_url) == HEAD

@@ -7,24 +7,23 @@ import asyncio
 
 import pytest
 
-from server.core import TrialSpec
+from server.jobs.robot_backend import SimulatorStandIn
 from server.robot.session import RobotSession
-from server.robot.sim_session import build_sim_session
 from tests.helpers.api import make_api, running_app
 from tests.helpers.db import ONLY_SQLITE
 
 pytestmark = pytest.mark.slow
 
 
-class SimulatedRobot:
-    """A RobotBackend that opens the simulator for the trial's (tier, seed)."""
+class SimulatedRobot(SimulatorStandIn):
+    """The simulator stand-in, counting the sessions it opens."""
 
     def __init__(self) -> None:
         self.opened = 0
 
     async def open(self, spec: dict) -> RobotSession:
         self.opened += 1
-        return await asyncio.to_thread(build_sim_session, TrialSpec(tier=spec["tier"], seed=spec["seed"]))
+        return await super().open(spec)
 
 
 async def _wait_all_finished(api, ids: list[int], timeout_s: float, sample) -> list[dict]:

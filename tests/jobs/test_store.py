@@ -201,3 +201,34 @@ def test_a_label_sets_generation_is_requeued_under_either_policy(db_url: str) ->
             await engine.dispose()
 
     assert asyncio.run(go()) == [JobStatus.QUEUED, JobStatus.INTERRUPTED]
+
+
+def test_the_database_allows_one_running_robot_trial_across_workers(db_url: str) -> None:
+    async def go() -> None:
+        engine, sm = await _setup(db_url)
+        try:
+            async with sm() as s:
+                s.add_all([Job(kind=JobKind.ROBOT_TRIAL) for _ in range(3)])
+                await s.commit()
+            # many robot workers race for the robot: exactly one wins, the rest see nothing to take
+            got = await asyncio.gather(*(store.claim(sm, JobKind.ROBOT_TRIAL, f"robot-{i}@h:{i}") for i in range(6)))
+            won = [j for j in got if j is not None]
+            assert len(won) == 1
+            assert await store.claim(sm, JobKind.ROBOT_TRIAL, "late@h:9") is None
+            assert await store.claim(sm, JobKind.SIM_TRIAL, "sim@h:1") is None  # other kinds are unaffected
+            assert await store.finish(sm, won[0], JobStatus.SUCCEEDED)
+            nxt = await store.claim(sm, JobKind.ROBOT_TRIAL, "late@h:9")
+            assert nxt is not None and nxt != won[0]
+        finally:
+            await engine.dispose()
+
+    asyncio.run(go())
+
+
+def test_a_named_worker_is_known_dead_on_its_host() -> None:
+    import os
+
+    assert store.worker_id("w1").startswith("w1@") and store.worker_id().count("@") == 0
+    assert store._local_worker_dead("w1@" + DEAD_LOCAL)
+    assert not store._local_worker_dead(store.worker_id("w1"))  # this process
+    assert not store._local_worker_dead(f"w1@elsewhere:{os.getpid()}")

@@ -75,7 +75,7 @@ async def logout(p: Viewer, request: Request, response: Response, s: Db) -> Resp
             update(UserSession).where(UserSession.token_hash == hash_token(cookie)).values(revoked_at=utcnow())
         )
         await s.commit()
-        services(request).credentials.clear()
+        services(request).credentials_changed()
     out = Response(status_code=204)
     out.delete_cookie(SESSION_COOKIE, path="/")
     out.delete_cookie(CSRF_COOKIE, path="/")
@@ -138,5 +138,5 @@ async def revoke_token(token_id: IdPath, p: Viewer, request: Request, s: Db) -> 
     if tok.revoked_at is None:
         tok.revoked_at = utcnow()
         await s.commit()
-        services(request).credentials.clear()
+        services(request).credentials_changed()
     return Response(status_code=204)

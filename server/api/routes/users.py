@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 from fastapi import APIRouter, HTTPException, Request
-from sqlalchemy import func, select, update
+from sqlalchemy import CursorResult, func, select, update
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.api.deps import Admin, Db, IdPath, hashing, services
 from server.api.schemas import UserCreate, UserOut, UserPatch
@@ -39,6 +42,31 @@ async def list_users(p: Admin, s: Db) -> list[UserOut]:
     return [user_out(u) for u in (await s.scalars(select(User).order_by(User.id))).all()]
 
 
+async def _demote_unless_last_admin(s: AsyncSession, u: User, body: UserPatch) -> bool:
+    """Take an admin's role or access in one conditional UPDATE that holds only while another active admin
+    remains, so two admins demoting each other at once cannot leave none. SQLite runs the statement under its
+    write lock; on PostgreSQL the active admins' rows are locked first, so the second of two concurrent
+    demotions waits, then counts again without the first."""
+    if s.get_bind().dialect.name == "postgresql":
+        admins = select(User.id).where(User.role == Role.ADMIN, User.active.is_(True))
+        await s.execute(admins.with_for_update(key_share=True))  # FOR NO KEY UPDATE: token rows still reference them
+    others = (
+        select(func.count())
+        .select_from(User)
+        .where(User.role == Role.ADMIN, User.active.is_(True), User.id != u.id)
+        .scalar_subquery()
+    )
+    values = {k: v for k, v in (("role", body.role), ("active", body.active)) if v is not None}
+    res = await s.execute(
+        update(User).where(User.id == u.id, others >= 1).values(**values).execution_options(synchronize_session=False)
+    )
+    if cast(CursorResult[Any], res).rowcount != 1:
+        await s.rollback()
+        return False
+    await s.refresh(u)
+    return True
+
+
 @router.patch("/{user_id}", response_model=UserOut)
 async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Request, s: Db) -> UserOut:
     u = await s.get(User, user_id)
@@ -49,12 +77,8 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
         and u.active
         and ((body.role is not None and body.role != Role.ADMIN) or body.active is False)
     )
-    if losing_admin:
-        admins = await s.scalar(
-            select(func.count()).select_from(User).where(User.role == Role.ADMIN, User.active.is_(True))
-        )
-        if (admins or 0) <= 1:
-            raise HTTPException(409, "this is the last active admin; make another admin first")
+    if losing_admin and not await _demote_unless_last_admin(s, u, body):
+        raise HTTPException(409, "this is the last active admin; make another admin first")
     if body.password is not None:
         u.password_hash = await hashing(hash_password, body.password)
         # a new password ends the user's browser sessions (API tokens are separate credentials and stay)
@@ -68,5 +92,5 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
     if body.active is not None:
         u.active = body.active
     await s.commit()
-    services(request).credentials.clear()  # role and access changes apply to open sessions and tokens at once
+    services(request).credentials_changed()  # role and access changes apply to open sessions and tokens at once
     return user_out(u)

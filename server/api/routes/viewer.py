@@ -15,6 +15,7 @@ import websockets
 from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from pydantic import BaseModel
+from sqlalchemy import select
 from starlette.requests import HTTPConnection
 from websockets.asyncio.client import connect
 
@@ -22,7 +23,7 @@ from server.api.deps import Db, IdPath, Principal, Viewer, optional_principal, p
 from server.api.routes.pages import DASHBOARD
 from server.api.trial_views import get_trial
 from server.db.base import utcnow
-from server.db.models import ApiToken, User, UserSession
+from server.db.models import ApiToken, Trial, User, UserSession
 from server.viz.relay import MAX_MESSAGE_BYTES, allowed
 
 CLIENT_PAGE = Path(viser.__file__).parent / "client" / "build" / "index.html"
@@ -56,16 +57,18 @@ def _issue(svc, p: Principal, trial_id: int) -> str:
     summary="The trial's 3-D view: live or recorded, with ticketed paths for the viewer page",
 )
 async def viewer_state(trial_id: IdPath, request: Request, p: Viewer, s: Db) -> ViewerOut:
-    await get_trial(s, trial_id)
+    trial = await get_trial(s, trial_id)
     svc = services(request)
-    live = svc.viz is not None and svc.viz.port(trial_id) is not None
-    closing = svc.viz is not None and svc.viz.closing(trial_id)
+    local = svc.viz is not None and svc.viz.port(trial_id) is not None
+    elsewhere = (trial.viewer or {}).get("state")  # the view of a trial another process runs
+    live = local or (elsewhere == "live" and upstream_of(svc, trial_id, trial.viewer) is not None)
+    closing = (svc.viz is not None and svc.viz.closing(trial_id)) or (not local and elsewhere == "closing")
     has_rec = _recording(request, trial_id).is_file()
     ticket = _issue(svc, p, trial_id)
     return ViewerOut(
         live=live,
         closing=closing,
-        clients=svc.viz.clients(trial_id) if live and svc.viz is not None else 0,
+        clients=svc.viz.clients(trial_id) if local and svc.viz is not None else 0,  # not counted elsewhere
         recording=f"/api/trials/{trial_id}/scene.viser" if has_rec else None,
         websocket_path=f"/viewer/ws/{trial_id}?ticket={ticket}" if live else None,
         replay_path=f"/viewer/recordings/{trial_id}.viser?ticket={ticket}" if has_rec else None,
@@ -165,6 +168,17 @@ def _client_html() -> str:
     return html[:head] + f"<script>{SANDBOX_SHIMS.read_text(encoding='utf-8')}</script>" + html[head:]
 
 
+def upstream_of(svc, trial_id: int, viewer: dict | None) -> str | None:
+    """The viser server to relay to: this process's own, else the live one a worker recorded on the trial."""
+    port = svc.viz.port(trial_id) if svc.viz is not None else None
+    if port is not None:
+        return f"ws://127.0.0.1:{port}"
+    if viewer and viewer.get("state") == "live" and isinstance(viewer.get("url"), str):
+        url: str = viewer["url"]
+        return url if url.startswith("ws://") else None
+    return None
+
+
 @pages.websocket("/viewer/ws/{trial_id}")
 async def relay(ws: WebSocket, trial_id: int) -> None:
     """Pump frames between the browser and the trial's viser server. Signed-in users only: a viewer ticket for
@@ -185,14 +199,16 @@ async def relay(ws: WebSocket, trial_id: int) -> None:
             await ws.close(code=4403, reason="cross-origin viewer connections are refused")
             return
     svc = services(ws)  # type: ignore[arg-type]
-    port = svc.viz.port(trial_id) if svc.viz is not None else None
-    if port is None:
+    async with svc.sm() as s:
+        where = await s.scalar(select(Trial.viewer).where(Trial.id == trial_id))
+    target = upstream_of(svc, trial_id, where)
+    if target is None:
         await ws.close(code=4404, reason=f"trial {trial_id} has no live 3-D view")
         return
     offered = [p for p in ws.scope.get("subprotocols", []) if p.startswith("viser-v")] or [SUBPROTOCOL]
     try:
         upstream = await connect(
-            f"ws://127.0.0.1:{port}",
+            target,
             subprotocols=offered,
             max_size=MAX_MESSAGE_BYTES,
             compression=None,
