@@ -65,6 +65,12 @@ class LabConfig:
     source: Path | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def summary(self) -> dict[str, str]:
+        """What is attached, without secrets: for the dashboard and the health check."""
+        cam = self.phoxi.url if self.phoxi.backend == "remote" else (self.phoxi.device_id or "the first GenICam device")
+        name = self.source.name if self.source is not None else "lab config"
+        return {"yumi": self.yumi.rws.base_url, "phoxi": cam, "phoxi_backend": self.phoxi.backend, "config": name}
+
     def camera(self, harvester_factory: Callable[[], Any] | None = None) -> PhoXiCamera:
         """The configured PhoXi (not yet connected); raises ``CalibrationError`` for a bad calibration file."""
         calibration = CameraCalibration.load(self.calibration_file)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
@@ -10,8 +11,19 @@ from sqlalchemy import func, select, text
 
 from server.api.deps import services
 from server.db.models import Job, JobStatus
+from server.robot.lab_config import LabConfig, LabConfigError
 
 router = APIRouter(tags=["health"])
+
+
+def _attached(path: Path | None) -> dict[str, str] | None:
+    """The YuMi and PhoXi the lab config names (None without one)."""
+    if path is None:
+        return None
+    try:
+        return LabConfig.load(path).summary()
+    except LabConfigError as e:
+        return {"error": str(e)}
 
 
 @router.get("/health")
@@ -54,5 +66,6 @@ async def health(request: Request) -> JSONResponse:
         "default": svc.settings.backend,
         "robot_attached": svc.settings.backend == "robot",
         "simulator": True,
+        "robot": _attached(svc.settings.robot_config),
     }
     return JSONResponse(out, status_code=200 if out["status"] == "ok" else 503)

@@ -219,11 +219,10 @@ def attached_robot(path: Path | None) -> str:
     if path is None:
         return "No robot is attached to this service: robot trials need sgtm serve --backend robot --robot-config."
     try:
-        cfg = LabConfig.load(path)
+        s = LabConfig.load(path).summary()
     except LabConfigError as e:
         return f"The lab config cannot be read: {e}"
-    cam = cfg.phoxi.url if cfg.phoxi.backend == "remote" else (cfg.phoxi.device_id or "the first GenICam device")
-    return f"Robot: the YuMi at {cfg.yumi.rws.base_url} and the PhoXi {cam} ({path.name})."
+    return f"Robot: the YuMi at {s['yumi']} and the PhoXi {s['phoxi']} ({path.name})."
 
 
 @router.get("/trials/{trial_id}")
