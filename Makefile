@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 BIN := $(VENV)/bin
 
-.PHONY: setup run demo test test-fast bench bench-api bench-dashboard bench-labels bench-events bench-trials lint clean
+.PHONY: setup run demo test test-fast fuzz bench bench-api bench-dashboard bench-labels bench-events bench-soak bench-trials lint clean
 
 setup: $(STAMP)
 
@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml scripts/bootstrap.sh
 # The main job: the service on the simulator with SQLite in ./data (prints the URL and, on first start, the
 # admin password; SGTM_ADMIN_PASSWORD chooses it).
 run: setup
-	$(BIN)/sgtm serve --data-dir $${SGTM_DATA_DIR:-data}
+	SGTM_PUBLIC_DOCS=$${SGTM_PUBLIC_DOCS:-1} $(BIN)/sgtm serve --data-dir $${SGTM_DATA_DIR:-data}
 
 demo: setup
 	$(BIN)/sgtm demo --out $${SGTM_DEMO_OUT:-runs/demo}
@@ -29,6 +29,10 @@ test-fast: setup
 	bash scripts/ensure_postgres.sh
 	$(BIN)/python -m pytest -n $${PYTEST_WORKERS:-2} --dist worksteal -q -m "not slow"
 
+# The API fuzzed from its OpenAPI document with many more examples per operation than the suite's run.
+fuzz: setup
+	SGTM_FUZZ_EXAMPLES=$${FUZZ_EXAMPLES:-200} $(BIN)/python -m pytest -q tests/api/test_fuzz.py
+
 bench: setup bench-api bench-dashboard bench-labels bench-events
 	$(BIN)/sgtm bench sim
 	$(BIN)/sgtm bench perception --n 36 --seed 0 --views 4
@@ -41,6 +45,10 @@ bench-events: setup
 bench-api: setup
 	command -v wrk >/dev/null || { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wrk; }
 	$(BIN)/sgtm bench api
+
+# A 30-minute mix of clients: latency, 5xx, memory growth and descriptors (docs/security.md has the figures).
+bench-soak: setup
+	$(BIN)/sgtm bench soak --minutes $${SOAK_MINUTES:-30} --out docs/benchmarks/soak.json
 
 bench-dashboard: setup
 	bash scripts/ensure_chromium.sh

@@ -11,12 +11,16 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy import func, select
+from uvicorn.middleware.proxy_headers import ProxyHeadersMiddleware
 
 from server.api import errors
 from server.api.cache import CommitCounter, CredentialCache, ResponseCache
+from server.api.headers import SecurityHeaders
+from server.api.openapi_errors import document_errors
 from server.api.routes import (
     auth,
     batches,
+    docs,
     frames,
     health,
     labels,
@@ -29,7 +33,9 @@ from server.api.routes import (
     viewer,
 )
 from server.api.state import Services
-from server.api.throttle import LoginThrottle
+from server.api.throttle import LoginThrottle, ThrottlePolicy
+from server.api.transport import redact_access_log
+from server.api.viewer_tickets import ViewerTickets
 from server.config import Settings
 from server.db.credentials import hash_password, random_password
 from server.db.engine import make_engine, make_sessionmaker
@@ -107,12 +113,20 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
             sm,
             bus,
             runner,
-            LoginThrottle(settings.login_max_failures, settings.login_window_s),
+            LoginThrottle(
+                ThrottlePolicy(
+                    free_failures=settings.login_max_failures,
+                    backoff_max_s=settings.login_backoff_max_s,
+                    window_s=settings.login_window_s,
+                    address_failures=settings.login_address_max_failures,
+                )
+            ),
             commits,
             ResponseCache(commits),
             credentials,
             viz,
             broker=broker,
+            tickets=ViewerTickets(ttl_s=settings.viewer_ticket_ttl_s),
         )
         if runner is not None:
             await runner.start()
@@ -126,13 +140,14 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         title="SGTM cable untangling",
         version="0.1.0",
         lifespan=lifespan,
-        docs_url="/api/docs",
-        openapi_url="/api/openapi.json",
+        docs_url=None,  # server/api/routes/docs.py serves both, behind the login unless SGTM_PUBLIC_DOCS
+        openapi_url=None,
         redoc_url=None,
         description="Runs SGTM untangling trials (Shivakumar et al., RSS 2022) as persisted jobs on the "
         "simulator or an attached YuMi + PhoXi.",
     )
     errors.install(app)
+    document_errors(app)
     for r in (
         auth.router,
         users.router,
@@ -147,10 +162,15 @@ def create_app(settings: Settings | None = None, *, robot: RobotBackend | None =
         health.router,
     ):
         app.include_router(r, prefix="/api")
+    app.include_router(docs.router)
     app.include_router(pages.router)
     app.add_exception_handler(pages.LoginRequired, pages.login_redirect)
     app.include_router(viewer.pages)
     # the dashboard's own CSS and vendored scripts: no data, needed by the login page itself
     app.mount("/static", StaticFiles(directory=pages.DASHBOARD / "static"), name="static")
     app.add_middleware(errors.BodyLimit, limit=settings.max_body_bytes)
+    app.add_middleware(SecurityHeaders)
+    if settings.proxy_list:  # outermost: every layer, the throttle and the access log see the real client
+        app.add_middleware(ProxyHeadersMiddleware, trusted_hosts=settings.proxy_list)
+    redact_access_log()
     return app

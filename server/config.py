@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 from pathlib import Path
 from typing import Literal
 
@@ -47,10 +48,29 @@ class Settings(BaseSettings):
     # Accounts and HTTP
     admin_password: str | None = None  # SGTM_ADMIN_PASSWORD; otherwise random, printed once on first start
     session_ttl_h: float = Field(12.0, gt=0)
-    cookie_secure: bool = False  # set behind HTTPS
+    cookie_secure: bool = False  # set behind HTTPS (a trusted proxy's X-Forwarded-Proto: https also sets it)
+    public_docs: bool = False  # /api/docs and /api/openapi.json for anyone; otherwise for signed-in users
     max_body_bytes: int = Field(1_000_000, gt=0)
+    # Addresses or networks of the reverse proxies whose X-Forwarded-For/-Proto are believed (comma-separated,
+    # e.g. "10.0.0.2,192.168.1.0/24"); empty: forwarded headers are ignored, from anyone
+    trusted_proxies: str = ""
+    # Connection limits (server/api/transport.py), so slow or huge requests cannot hold the service
+    header_timeout_s: float = Field(10.0, gt=0, le=10.0)
+    body_timeout_s: float = Field(30.0, gt=0)
+    max_header_bytes: int = Field(16 * 1024, ge=1024, le=1024 * 1024)
+    max_connections: int = Field(1000, ge=8)
+    viewer_ticket_ttl_s: float = Field(300.0, gt=0, le=3600)  # a 3-D view ticket connects within this
+    # What one client may queue (server/api/quotas.py)
+    max_batch_trials: int = Field(100, ge=1, le=10_000)
+    max_queued_jobs_per_user: int = Field(200, ge=1)
+    max_time_cap_s: float = Field(3600.0, gt=0, le=7200)
+
+    # Login throttle (server/api/throttle.py): per (username, address) a progressive backoff after the free
+    # failures, and a cap per address over all usernames; never a lock on the account itself
     login_max_failures: int = Field(5, ge=1)
     login_window_s: float = Field(300.0, gt=0)
+    login_backoff_max_s: float = Field(60.0, gt=0)
+    login_address_max_failures: int = Field(20, ge=1)
 
     @model_validator(mode="after")
     def _heartbeat_before_stale(self) -> Settings:
@@ -68,6 +88,19 @@ class Settings(BaseSettings):
         if not self.job_kinds:
             raise ValueError("job_kinds must name at least one of sim, train, robot")
         return self
+
+    @model_validator(mode="after")
+    def _proxies_are_addresses(self) -> Settings:
+        for entry in self.proxy_list:
+            try:
+                ipaddress.ip_network(entry, strict=False)
+            except ValueError:
+                raise ValueError(f"trusted_proxies: {entry!r} is not an IP address or network") from None
+        return self
+
+    @property
+    def proxy_list(self) -> list[str]:
+        return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
 
     @property
     def db_url(self) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import hmac
+import re
 from collections.abc import AsyncIterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Path, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import BeforeValidator
 from sqlalchemy import select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 from starlette.requests import HTTPConnection
@@ -40,7 +42,17 @@ async def hashing(fn, *args):
 
 
 bearer = HTTPBearer(auto_error=False, description="API token from POST /api/tokens")
-IdPath = Annotated[int, Path(ge=1, le=MAX_ID)]
+
+
+def _whole_number(v: object) -> object:
+    """Integer path and query parameters are plain digits: ``1.0``, ``+1`` or `` 1`` are refused, not read as 1."""
+    if isinstance(v, str) and re.fullmatch(r"-?[0-9]{1,20}", v) is None:
+        raise ValueError("must be a whole number written in digits")
+    return v
+
+
+Digits = BeforeValidator(_whole_number)
+IdPath = Annotated[int, Digits, Path(ge=1, le=MAX_ID)]
 
 
 def services(request: Request) -> Services:

@@ -10,6 +10,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictInt, f
 
 from server.core import Knot, Position, Separation, Tightness
 from server.db.models import Role
+from server.db.usernames import normalise_username, username_problem
 from server.sgtm.policy import POLICIES
 from server.vision.backends import BACKENDS
 
@@ -27,9 +28,10 @@ Tier = Annotated[Literal[0, 1, 2], BeforeValidator(_strict_int)]
 
 
 class RequestBody(BaseModel):
-    """Every request body: unknown fields refused, strings stripped, NUL refused."""
+    """Every request body: unknown fields refused, strict types (no ``"60"`` or ``true`` for a number), strings
+    stripped, NUL refused."""
 
-    model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+    model_config = ConfigDict(extra="forbid", str_strip_whitespace=True, strict=True)
 
     @field_validator("*", mode="after")
     @classmethod
@@ -49,10 +51,10 @@ def _known(value: str | None, options, what: str) -> str | None:
 class TrialCreate(RequestBody):
     tier: Tier
     seed: StrictInt | None = Field(None, ge=0, le=MAX_INT, description="omitted: a random seed, stored")
-    knot: Knot | None = None
-    tightness: Tightness | None = None
-    position: Position | None = Field(None, description="tier 1 only")
-    separation: Separation | None = Field(None, description="tier 2 only")
+    knot: Knot | None = Field(None, strict=False)  # enums arrive as their JSON values
+    tightness: Tightness | None = Field(None, strict=False)
+    position: Position | None = Field(None, strict=False, description="tier 1 only")
+    separation: Separation | None = Field(None, strict=False, description="tier 2 only")
     policy: str = "sgtm1"
     perception: str = "classical"
     backend: Literal["sim", "robot"] | None = Field(None, description="omitted: the service's default backend")
@@ -109,21 +111,33 @@ class Login(RequestBody):
     password: str = Field(min_length=1, max_length=256)
 
 
+def _username(v: Any) -> Any:
+    if not isinstance(v, str):
+        return v  # the str type names the problem
+    name = normalise_username(v)
+    problem = username_problem(name)
+    if problem is not None:
+        raise ValueError(problem)
+    return name
+
+
 class UserCreate(RequestBody):
-    username: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    username: Annotated[str, BeforeValidator(_username)] = Field(
+        description="letters, digits and _ . - (NFKC-normalised); unique without regard to case"
+    )
     password: str = Field(min_length=8, max_length=256)
-    role: Role = Role.VIEWER
+    role: Role = Field(Role.VIEWER, strict=False)
 
 
 class UserPatch(RequestBody):
     password: str | None = Field(None, min_length=8, max_length=256)
-    role: Role | None = None
+    role: Role | None = Field(None, strict=False)
     active: bool | None = Field(None, strict=True)
 
 
 class TokenCreate(RequestBody):
     name: str = Field(min_length=1, max_length=100)
-    role: Role | None = Field(None, description="at most your own role; omitted: your role")
+    role: Role | None = Field(None, strict=False, description="at most your own role; omitted: your role")
     expires_in_days: float | None = Field(None, gt=0, le=3650)
 
 

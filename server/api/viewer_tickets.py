@@ -29,7 +29,7 @@ class ViewerTickets:
     """Issue and check HMAC-signed tickets. The key lives in this process only: a restart voids every ticket
     (the page gets a new one when it reloads the view)."""
 
-    def __init__(self, ttl_s: float = 12 * 3600.0, key: bytes | None = None) -> None:
+    def __init__(self, ttl_s: float = 300.0, key: bytes | None = None) -> None:
         self.ttl_s = ttl_s
         self._key = key or secrets.token_bytes(32)
 

@@ -29,6 +29,7 @@ def _check_port(host: str, port: int) -> None:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from server.api.transport import ConnectionLimits, uvicorn_options
     from server.app import create_app
 
     settings = service_settings(args)
@@ -60,12 +61,19 @@ def _serve(args: argparse.Namespace) -> int:
         f"backend {settings.backend}; {jobs}; {db})",
         flush=True,
     )
+    limits = ConnectionLimits(
+        header_timeout_s=settings.header_timeout_s,
+        body_timeout_s=settings.body_timeout_s,
+        max_header_bytes=settings.max_header_bytes,
+        max_connections=settings.max_connections,
+    )
     uvicorn.run(
         create_app(settings),
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,
         timeout_graceful_shutdown=10,
+        **uvicorn_options(limits),
     )
     return 0
 
@@ -106,6 +114,8 @@ def _db_upgrade(args: argparse.Namespace) -> int:
         print(f"sgtm: database at revision {current(settings.db_url)}")
     except (OSError, ConnectionError) as e:
         raise CliError(f"cannot reach the database: {e}") from None
+    except RuntimeError as e:  # a migration that refuses the data it found names it
+        raise CliError(str(e)) from None
     return 0
 
 
@@ -124,14 +134,13 @@ def _set_password(args: argparse.Namespace) -> int:
         from server.db.engine import make_engine, make_sessionmaker
         from server.db.migrate import upgrade_async
         from server.db.models import User
+        from server.db.usernames import named
 
         await upgrade_async(settings.db_url)
         engine = make_engine(settings.db_url)
         try:
             async with make_sessionmaker(engine)() as s:
-                res = await s.execute(
-                    update(User).where(User.username == args.username).values(password_hash=hash_password(pw))
-                )
+                res = await s.execute(update(User).where(named(args.username)).values(password_hash=hash_password(pw)))
                 await s.commit()
                 return res.rowcount == 1
         finally:
@@ -171,6 +180,22 @@ def _bench_events(args: argparse.Namespace) -> int:
         raise CliError("--events must be at least 1 and --rate positive")
     with step_bar(not args.json, "bench events") as step:
         out = run(args.database_url, args.events, args.rate, step)
+    return print_figures(out, describe, args.json)
+
+
+def _bench_soak(args: argparse.Namespace) -> int:
+    from server.bench.soak import SoakConfig, describe, run
+    from server.cli.output import print_figures, step_bar
+
+    if args.minutes <= 0 or args.readers < 1 or args.streams < 0:
+        raise CliError("--minutes must be positive, --readers at least 1 and --streams at least 0")
+    cfg = SoakConfig(minutes=args.minutes, readers=args.readers, streams=args.streams)
+    ticks = int(args.minutes * 6) + 1
+    with step_bar(not args.json, "bench soak", total=ticks, unit="10s") as step:
+        out = run(cfg, args.database_url, step)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1) + "\n")
     return print_figures(out, describe, args.json)
 
 
@@ -256,6 +281,15 @@ def register(sub, bench) -> None:
     )
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=_bench_events)
+
+    bs = bench.add_parser("soak", help="a mix of clients for M minutes: latency, 5xx, memory growth, descriptors")
+    bs.add_argument("--minutes", type=float, default=30.0)
+    bs.add_argument("--readers", type=int, default=8, help="clients reading lists, trials, metrics and health")
+    bs.add_argument("--streams", type=int, default=2, help="clients opening and closing SSE streams")
+    bs.add_argument("--database-url", help="a PostgreSQL server to use instead of SQLite (a scratch database)")
+    bs.add_argument("--out", type=Path, help="also write the figures (with the memory samples) to this JSON file")
+    bs.add_argument("--json", action="store_true")
+    bs.set_defaults(func=_bench_soak)
 
     bd = bench.add_parser("dashboard", help="trial-page event latency in Chromium, and the trials list at 500 trials")
     bd.add_argument("--trials", type=int, default=2, help="trials watched with and without the 3-D view, each")

@@ -84,8 +84,10 @@ class SuggestionSource(enum.StrEnum):
 
 class User(Base):
     __tablename__ = "users"
+    # "Admin" and "admin" are one name: usernames are ASCII, so SQL's lower() folds them on every database
+    __table_args__ = (Index("uq_users_username_lower", text("lower(username)"), unique=True),)
     id: Mapped[int] = mapped_column(primary_key=True)
-    username: Mapped[str] = mapped_column(String(64), unique=True)
+    username: Mapped[str] = mapped_column(String(64), unique=True)  # NFKC; ASCII (server/db/usernames.py)
     password_hash: Mapped[str] = mapped_column(String(255))
     role: Mapped[Role] = mapped_column(_enum(Role, "role"))
     active: Mapped[bool] = mapped_column(Boolean, default=True)

@@ -9,7 +9,7 @@ import httpx
 from sqlalchemy import select
 
 from server.db.models import ApiToken, User, UserSession
-from tests.helpers.api import Api, running_app
+from tests.helpers.api import ADMIN_PASSWORD, Api, running_app
 from tests.helpers.db import ONLY_SQLITE
 
 
@@ -156,13 +156,14 @@ async def test_first_start_creates_admin_with_a_random_password_printed_once(tmp
 
 
 @ONLY_SQLITE
-async def test_health_needs_no_auth(tmp_path, db_url) -> None:
+async def test_health_needs_no_auth_and_tells_strangers_only_ok(tmp_path, db_url) -> None:
     async with running_app(tmp_path / "d", db_url, run_jobs=False) as (_app, c):
         r = await c.get("/api/health")
-        assert r.status_code == 200  # a web-only process (no runner here) is healthy
-        body = r.json()
-        assert body["database"]["ok"] and body["runner"]["enabled"] is False
+        assert r.status_code == 200 and r.json() == {"status": "ok"}  # no worker id, queue or hardware
         assert (await c.get("/api/me")).status_code == 401
+        await c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
+        body = (await c.get("/api/health")).json()
+        assert body["database"]["ok"] and body["runner"]["enabled"] is False  # a web-only process is healthy
 
 
 async def test_a_down_scoped_token_cannot_mint_a_stronger_one(api: Api) -> None:
@@ -207,3 +208,34 @@ async def test_duplicate_username_is_409(api: Api) -> None:
         "/api/users", json={"username": "viewer", "password": "password123"}, headers=api.auth("admin")
     )
     assert r.status_code == 409
+
+
+@ONLY_SQLITE
+async def test_usernames_are_unique_without_regard_to_case_or_unicode_spelling(api: Api) -> None:
+    c, h = api.client, api.auth("admin")
+    for name in ("Admin", "ADMIN", "Ａｄｍｉｎ", " admin "):
+        r = await c.post("/api/users", json={"username": name, "password": "password123"}, headers=h)
+        assert r.status_code == 409 and "taken" in r.json()["detail"], (name, r.text)
+    for name in (".", "..", "-_-", "...", "a b", "ädmin", ""):
+        r = await c.post("/api/users", json={"username": name, "password": "password123"}, headers=h)
+        assert r.status_code == 422 and "username" in r.json()["detail"], (name, r.text)
+    r = await c.post("/api/users", json={"username": "Ｌａｂ-2", "password": "password123"}, headers=h)
+    assert r.status_code == 201 and r.json()["username"] == "Lab-2"  # stored NFKC-normalised
+    r = await c.post("/api/auth/login", json={"username": "lab-2", "password": "password123"})
+    assert r.status_code == 200  # and found in any case
+
+
+async def test_disabling_a_user_revokes_sessions_and_tokens_for_good(api: Api) -> None:
+    c, admin = api.client, api.auth("admin")
+    session, _csrf = await api.session("operator", "operator-password")
+    token = api.auth("operator")
+    assert (await session.get("/api/me")).status_code == 200
+    uid = api.user_ids["operator"]
+    assert (await c.patch(f"/api/users/{uid}", json={"active": False}, headers=admin)).status_code == 200
+    assert (await c.patch(f"/api/users/{uid}", json={"active": True}, headers=admin)).status_code == 200
+    assert (await session.get("/api/me")).status_code == 401  # enabling again does not bring them back
+    assert (await c.get("/api/me", headers=token)).status_code == 401
+    await session.aclose()
+    fresh, _ = await api.session("operator", "operator-password")  # a new login works
+    assert (await fresh.get("/api/me")).status_code == 200
+    await fresh.aclose()

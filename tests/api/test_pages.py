@@ -12,7 +12,7 @@ from sqlalchemy import update
 from server.db.models import FailureRecord, FailureSource, Job, JobStatus, Trial
 from server.jobs.launch import new_trial
 from server.sgtm.metrics import TrialResult
-from tests.helpers.api import Api, running_app
+from tests.helpers.api import ADMIN_PASSWORD, Api, running_app
 from tests.helpers.db import ONLY_SQLITE
 
 PAGES = ["/trials", "/trials/new", "/trials/1", "/metrics", "/viewer/"]
@@ -318,7 +318,9 @@ async def test_health_names_the_attached_robot_and_camera(tmp_path, db_url) -> N
     lab = tmp_path / "lab.toml"
     lab.write_text('[yumi]\nhost = "10.0.0.5"\n[phoxi]\ndevice_id = "PHOXI-7"\n[calibration]\nfile = "cal.json"\n')
     async with running_app(tmp_path / "d", db_url, run_jobs=False, robot_config=lab) as (_app, c):
+        await c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
         robot = (await c.get("/api/health")).json()["backend"]["robot"]
     assert robot == {"yumi": "http://10.0.0.5:80", "phoxi": "PHOXI-7", "phoxi_backend": "genicam", "config": "lab.toml"}
     async with running_app(tmp_path / "e", db_url, run_jobs=False) as (_app, c):
+        await c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
         assert (await c.get("/api/health")).json()["backend"]["robot"] is None

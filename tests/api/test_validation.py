@@ -24,6 +24,9 @@ BAD_TRIALS = [
     ({"tier": 1, "perception": "psychic"}, "perception"),
     ({"tier": 1, "backend": "mars"}, "backend"),
     ({"tier": 1, "time_cap_s": 0}, "time_cap_s"),
+    ({"tier": 1, "time_cap_s": "60"}, "time_cap_s"),  # strict types: no strings or booleans for numbers
+    ({"tier": 1, "time_cap_s": True}, "time_cap_s"),
+    ({"tier": 1, "policy": 1}, "policy"),
     ({"tier": 1, "colour": "red"}, "colour"),
 ]
 
@@ -64,6 +67,10 @@ async def test_unknown_ids_and_out_of_range_parameters(api: Api) -> None:
         "/api/trials/99999999999999999999",
         "/api/trials/0",
         "/api/trials/abc",
+        "/api/trials/1.0",  # strict path and query integers: not read as 1
+        "/api/trials/+1",
+        "/api/trials?limit=5.0",
+        "/api/trials?tier=true",
         "/api/trials?limit=0",
         "/api/trials?limit=100000",
         "/api/trials?offset=-1",
@@ -81,6 +88,8 @@ async def test_unknown_ids_and_out_of_range_parameters(api: Api) -> None:
     assert r.status_code == 422 and "role" in r.json()["detail"]
     r = await c.post("/api/users", json={"username": "a b", "password": "short"}, headers=h)
     assert r.status_code == 422 and "username" in r.json()["detail"] and "password" in r.json()["detail"]
+    r = await c.post("/api/tokens", json={"name": "t", "expires_in_days": "3"}, headers=h)
+    assert r.status_code == 422 and "expires_in_days" in r.json()["detail"]
     r = await c.post("/api/batches", json={"tiers": [0, 0], "per_tier": 1}, headers=h)
     assert r.status_code == 422 and "tiers" in r.json()["detail"]
     r = await c.post("/api/batches", json={"tiers": [1], "per_tier": 0}, headers=h)

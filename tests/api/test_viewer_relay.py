@@ -4,6 +4,8 @@ credential is revoked. Starlette's TestClient speaks the websocket protocol to t
 
 from __future__ import annotations
 
+import asyncio
+import logging
 import time
 from pathlib import Path
 from urllib.parse import unquote
@@ -86,3 +88,59 @@ def test_logging_out_ends_tickets_and_open_relays(client: TestClient) -> None:
             for _ in range(10_000):  # the relay ends within its re-check period
                 ws.receive_bytes()
     _refused(TestClient(client.app, base_url="http://testserver"), f"/viewer/ws/1?ticket={ticket}", 4401)
+
+
+def test_an_open_relay_outlives_its_short_ticket_but_a_late_connect_is_refused(client: TestClient) -> None:
+    svc = client.app.state.services
+    svc.tickets.ttl_s = 3.0  # minutes in service (viewer_ticket_ttl_s); seconds here
+    ticket = _ticket(client, 1)
+    with client.websocket_connect(f"/viewer/ws/1?ticket={ticket}", subprotocols=[SUBPROTOCOL]) as ws:
+        ws.send_bytes(CAMERA)
+        ws.receive_bytes()
+        time.sleep(3.5)  # the ticket expired; the relay re-checked its credential (every 0.3 s) and stays
+        ws.send_bytes(CAMERA)
+        assert svc.viz.clients(1) == 1
+    _refused(TestClient(client.app, base_url="http://testserver"), f"/viewer/ws/1?ticket={ticket}", 4401)
+
+
+def test_the_service_default_ticket_life_is_minutes(client: TestClient) -> None:
+    assert 60 <= Settings().viewer_ticket_ttl_s <= 600
+    assert client.app.state.services.tickets.ttl_s == Settings().viewer_ticket_ttl_s
+
+
+async def test_a_browser_closing_the_view_is_not_an_error(tmp_path: Path, db_url: str, caplog) -> None:
+    """Under real uvicorn: the browser goes away, the relay ends, and nothing is logged above debug."""
+    import httpx
+    import websockets
+    from asgi_lifespan import LifespanManager
+
+    from server.robot.loopback import serve
+
+    app = create_app(
+        Settings(data_dir=tmp_path / "data", database_url=db_url, admin_password=ADMIN_PASSWORD, run_jobs=False),
+        announce=lambda _m: None,
+    )
+    caplog.set_level(logging.INFO)
+    async with LifespanManager(app) as mgr, serve(mgr.app) as url:
+        uv = logging.getLogger("uvicorn")  # uvicorn's loggers do not propagate to the root, where caplog listens
+        uv.addHandler(caplog.handler)
+        hub = VizHub()
+        app.state.services.viz = hub
+        try:
+            async with httpx.AsyncClient(base_url=url) as c:
+                r = await c.post("/api/auth/login", json={"username": "admin", "password": ADMIN_PASSWORD})
+                h = {"X-CSRF-Token": r.json()["csrf_token"]}
+                assert (await c.post("/api/trials", json={"tier": 0, "seed": 1}, headers=h)).status_code == 201
+                hub.open(1)
+                path = (await c.get("/api/trials/1/viewer")).json()["websocket_path"]
+            for _ in range(3):
+                ws = await websockets.connect(url.replace("http", "ws") + path, subprotocols=[SUBPROTOCOL])
+                await ws.send(CAMERA)
+                await ws.recv()
+                await ws.close()
+            await asyncio.sleep(1.0)
+        finally:
+            hub.close_all()
+            uv.removeHandler(caplog.handler)
+    bad = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert not bad, [f"{r.name}: {r.getMessage()}" for r in bad]

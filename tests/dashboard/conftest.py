@@ -43,10 +43,16 @@ def browser() -> Iterator[Browser]:
 
 @pytest.fixture
 def page(browser: Browser) -> Iterator[Page]:
+    """A fresh page; every test using it also checks that no page broke the Content Security Policy (an inline
+    script, an eval, a foreign or inline style would be refused and reported on the console)."""
     ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
     ctx.set_default_timeout(30_000)
-    yield ctx.new_page()
+    p = ctx.new_page()
+    refused: list[str] = []
+    p.on("console", lambda m: refused.append(m.text) if "Content Security Policy" in m.text else None)
+    yield p
     ctx.close()
+    assert not refused, refused
 
 
 @pytest.fixture(scope="module")

@@ -122,3 +122,11 @@ def test_a_viewer_sees_no_launch_or_cancel(server: LiveServer, page: Page, admin
     page.goto(f"{server.url}/trials/new")
     expect(page.get_by_role("button", name="Start trial")).to_have_count(0)
     expect(page.locator("main")).to_contain_text("needs the operator role")
+
+
+def test_the_api_docs_page_renders_from_packaged_files(server: LiveServer, page: Page) -> None:
+    sign_in(page, server.url)
+    errors = _errors(page)
+    page.goto(f"{server.url}/api/docs")
+    expect(page.locator(".opblock").first).to_be_visible()  # Swagger UI drew the operations
+    assert page.locator(".opblock").count() > 30 and not errors

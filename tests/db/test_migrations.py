@@ -27,7 +27,7 @@ TABLES = {
     "images",
     "models",
 }
-HEAD = "0005"  # the trial viewer address: this test names the head so a new revision is noticed
+HEAD = "0006"  # usernames unique without case: this test names the head so a new revision is noticed
 
 
 async def _tables(url: str) -> set[str]:
@@ -123,3 +123,21 @@ def test_processes_that_migrate_at_once_take_turns_on_postgresql(pg_url: str) ->
     outs = [p.communicate(timeout=180)[0] for p in procs]
     assert [p.returncode for p in procs] == [0] * 4, outs
     assert current(pg_url) == HEAD
+
+
+def test_0006_names_usernames_that_differ_only_in_case(db_url: str) -> None:
+    import pytest
+
+    upgrade(db_url, "0005")
+    asyncio.run(
+        _sql(
+            db_url,
+            "INSERT INTO users (username, password_hash, role, active, created_at)"
+            " VALUES ('Lab', 'x', 'viewer', true, CURRENT_TIMESTAMP), ('lab', 'x', 'viewer', true, CURRENT_TIMESTAMP)",
+        )
+    )
+    with pytest.raises(RuntimeError, match=r"renamed.*: lab"):
+        upgrade(db_url)
+    asyncio.run(_sql(db_url, "UPDATE users SET username = 'lab2' WHERE username = 'lab'"))
+    upgrade(db_url)
+    assert current(db_url) == HEAD

@@ -43,7 +43,7 @@ def test_two_workers_share_a_batch_survive_a_kill9_and_stream_to_the_web_process
     w1, w2 = (start_worker(data, pg_url, name, env=ENV) for name in ("w1", "w2"))
     try:
         h, c = srv.token(), httpx.Client(base_url=srv.url, timeout=30)
-        assert c.get("/api/health").json()["runner"]["enabled"] is False
+        assert c.get("/api/health", headers=h).json()["runner"]["enabled"] is False
         # short trials: the time cap ends each after its first action
         r = c.post("/api/batches", json={"tiers": [0], "per_tier": 2, "time_cap_s": 5}, headers=h)
         assert r.status_code == 201, r.text

@@ -14,6 +14,7 @@ from server.api.schemas import Login, MeOut, TokenCreate, TokenCreated, TokenOut
 from server.db.base import utcnow
 from server.db.credentials import hash_token, new_token, verify_password
 from server.db.models import ApiToken, User, UserSession
+from server.db.usernames import named
 
 T = TypeVar("T", bound=TokenOut)
 
@@ -44,7 +45,7 @@ async def login(body: Login, request: Request, response: Response, s: Db) -> MeO
         raise HTTPException(
             429, f"too many failed logins; try again in {int(wait) + 1} s", headers={"Retry-After": str(int(wait) + 1)}
         )
-    user = await s.scalar(select(User).where(User.username == body.username))
+    user = await s.scalar(select(User).where(named(body.username)))
     ok = await hashing(verify_password, body.password, user.password_hash if user else _DUMMY_HASH)
     if user is None or not ok or not user.active:
         raise HTTPException(401, "wrong username or password")
@@ -57,7 +58,7 @@ async def login(body: Login, request: Request, response: Response, s: Db) -> MeO
         )
     )
     await s.commit()
-    secure = svc.settings.cookie_secure
+    secure = svc.settings.cookie_secure or request.url.scheme == "https"  # https as a trusted proxy reports it
     response.set_cookie(
         SESSION_COOKIE, token, max_age=int(ttl.total_seconds()), httponly=True, samesite="lax", secure=secure, path="/"
     )

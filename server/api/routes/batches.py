@@ -9,6 +9,7 @@ from fastapi import APIRouter, HTTPException, Request
 from sqlalchemy import select
 
 from server.api.deps import Db, IdPath, Operator, Viewer, services
+from server.api.quotas import admit_jobs, check_batch_size, check_time_cap
 from server.api.schemas import BatchCreate, BatchOut
 from server.db.models import Batch, Job, JobStatus, Trial
 from server.db.trial_queries import TrialFilters, scored_rows
@@ -16,7 +17,6 @@ from server.jobs.launch import new_trial, perception_models
 from server.sgtm.protocol import protocol, tables
 
 router = APIRouter(prefix="/batches", tags=["batches"])
-MAX_BATCH_TRIALS = 300
 
 
 async def _out(s, batch: Batch) -> BatchOut:
@@ -48,9 +48,9 @@ async def _out(s, batch: Batch) -> BatchOut:
 @router.post("", response_model=BatchOut, status_code=201, summary="Queue the paper's protocol on the simulator")
 async def create_batch(body: BatchCreate, request: Request, p: Operator, s: Db) -> BatchOut:
     svc = services(request)
+    check_time_cap(svc.settings, body.time_cap_s)
     specs = protocol(sorted(body.tiers), body.per_tier, body.seed, body.policy, body.perception, body.time_cap_s)
-    if len(specs) > MAX_BATCH_TRIALS:
-        raise HTTPException(422, f"per_tier: a batch holds at most {MAX_BATCH_TRIALS} trials")
+    check_batch_size(svc.settings, len(specs))
     models = await perception_models(svc.sm, svc.settings, body.perception)
     batch = Batch(params={**body.model_dump(), "backend": "sim"}, created_by=p.id)
     s.add(batch)
@@ -66,6 +66,8 @@ async def create_batch(body: BatchCreate, request: Request, p: Operator, s: Db) 
                 models=models,
             )
         )
+    await s.flush()
+    await admit_jobs(s, svc.settings, p.id, len(specs))
     await s.commit()
     if svc.runner is not None:
         svc.runner.wake()

@@ -17,7 +17,7 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
-from server.api.deps import Db, IdPath, Viewer, services
+from server.api.deps import Db, Digits, IdPath, Viewer, services
 from server.api.schemas import MAX_INT, FrameOut
 from server.api.trial_views import get_trial
 from server.core import CameraModel
@@ -55,7 +55,7 @@ async def list_frames(trial_id: IdPath, p: Viewer, s: Db) -> list[FrameOut]:
 )
 async def frame_file(
     trial_id: IdPath,
-    n: Annotated[int, PathParam(ge=0, le=MAX_INT)],
+    n: Annotated[int, Digits, PathParam(ge=0, le=MAX_INT)],
     kind: FrameKind,
     request: Request,
     p: Viewer,

@@ -1,4 +1,5 @@
-"""Health: the database, the job runner and the backend (no auth, so load balancers and operators can ask)."""
+"""Health: the database, the job runner and the backend. Anyone may ask (load balancers do) and learns ok or
+degraded; signed-in users also get the detail (worker id, queue, attached hardware)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy import func, select, text
 
-from server.api.deps import services
+from server.api.deps import optional_principal, services
 from server.db.models import Job, JobStatus
 from server.robot.lab_config import LabConfig, LabConfigError
 
@@ -68,4 +69,7 @@ async def health(request: Request) -> JSONResponse:
         "simulator": True,
         "robot": _attached(svc.settings.robot_config),
     }
-    return JSONResponse(out, status_code=200 if out["status"] == "ok" else 503)
+    code = 200 if out["status"] == "ok" else 503
+    if await optional_principal(request) is None:
+        return JSONResponse({"status": out["status"]}, status_code=code)
+    return JSONResponse(out, status_code=code)

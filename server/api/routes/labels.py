@@ -17,7 +17,7 @@ from sqlalchemy import select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm.exc import StaleDataError
 
-from server.api.deps import Db, IdPath, Labeler, Operator, Viewer, services
+from server.api.deps import Db, Digits, IdPath, Labeler, Operator, Viewer, services
 from server.api.label_schemas import (
     FrameRef,
     ImageItem,
@@ -29,6 +29,7 @@ from server.api.label_schemas import (
     SimSource,
     TrialsSource,
 )
+from server.api.quotas import admit_jobs
 from server.db.base import utcnow
 from server.db.label_queries import (
     IMAGE_STATUSES,
@@ -205,6 +206,8 @@ async def create_label_set(body: LabelSetCreate, request: Request, p: Labeler, s
             kind=JobKind.LABEL_SET, params={"label_set": body.name}, max_attempts=svc.settings.sim_max_attempts
         )
         s.add(ls)
+        await s.flush()
+        await admit_jobs(s, svc.settings, p.id, 1)
     else:
         s.add(ls)
     await s.commit()
@@ -231,8 +234,8 @@ async def list_images(
     p: Viewer,
     s: Db,
     status: Annotated[str | None, Query(description=" | ".join(IMAGE_STATUSES))] = None,
-    limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
-    offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
+    limit: Annotated[int, Digits, Query(ge=1, le=MAX_PAGE)] = 50,
+    offset: Annotated[int, Digits, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> ImagePage:
     await _get_set(s, set_id)
     if status is not None and status not in IMAGE_STATUSES:
@@ -264,7 +267,9 @@ async def next_image(
     request: Request,
     p: Labeler,
     s: Db,
-    skip: Annotated[int | None, Query(ge=1, le=2**31 - 1, description="an image to pass over (its lease ends)")] = None,
+    skip: Annotated[
+        int | None, Digits, Query(ge=1, le=2**31 - 1, description="an image to pass over (its lease ends)")
+    ] = None,
 ) -> JSONResponse:
     await _get_set(s, set_id)
     img = await lease_next(s, set_id, p.id, utcnow(), services(request).settings.label_lease_s, skip=skip)

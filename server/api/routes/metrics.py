@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 
-from server.api.deps import Db, Viewer
+from server.api.deps import Db, Digits, Viewer
 from server.db.trial_queries import TrialFilters, scored_rows
 from server.sgtm.protocol import tables
 
@@ -17,7 +17,7 @@ router = APIRouter(tags=["metrics"])
 async def metrics(
     p: Viewer,
     s: Db,
-    tier: Annotated[int | None, Query(ge=0, le=2)] = None,
+    tier: Annotated[int | None, Digits, Query(ge=0, le=2)] = None,
     policy: Annotated[str | None, Query(max_length=32)] = None,
     perception: Annotated[str | None, Query(max_length=32)] = None,
     backend: Annotated[str | None, Query(pattern="^(sim|robot)$")] = None,

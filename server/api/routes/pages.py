@@ -16,7 +16,7 @@ from fastapi.templating import Jinja2Templates
 from sqlalchemy import func, select
 
 from server.api import metrics_view
-from server.api.deps import Principal, optional_principal, services
+from server.api.deps import Digits, Principal, optional_principal, services
 from server.api.schemas import MAX_INT
 from server.api.trial_views import failure_out, trial_out
 from server.core import Knot, Position, Separation, Tightness
@@ -39,7 +39,7 @@ router = APIRouter(include_in_schema=False)
 
 
 # Pages may be framed by this site only (the trial page frames the 3-D view)
-FRAMING = {"Content-Security-Policy": "frame-ancestors 'self'", "X-Frame-Options": "SAMEORIGIN"}
+FRAMING = {"X-Frame-Options": "SAMEORIGIN"}  # and frame-ancestors in the CSP (server/api/headers.py)
 _SAFE_NEXT = re.compile(r"/(?![/\\])[\x21-\x5b\x5d-\x7e]*")  # a path on this site: no scheme, host, backslash or space
 
 
@@ -167,8 +167,8 @@ async def trials_page(
     policy: str | None = None,
     perception: str | None = None,
     backend: str | None = None,
-    batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,  # from a batch's link
-    page: Annotated[int, Query(ge=1, le=MAX_INT // PAGE_SIZE)] = 1,
+    batch: Annotated[int | None, Digits, Query(ge=1, le=MAX_INT)] = None,  # from a batch's link
+    page: Annotated[int, Digits, Query(ge=1, le=MAX_INT // PAGE_SIZE)] = 1,
 ) -> Response:
     f = _Filters(status or None, _tier(tier), policy or None, perception or None, backend or None, batch, page)
     async with services(request).sm() as s:
@@ -226,7 +226,7 @@ def attached_robot(path: Path | None) -> str:
 
 
 @router.get("/trials/{trial_id}")
-async def trial_page(request: Request, me: PageUser, trial_id: int) -> Response:
+async def trial_page(request: Request, me: PageUser, trial_id: Annotated[int, Digits]) -> Response:
     async with services(request).sm() as s:
         t = await s.get(Trial, trial_id) if 1 <= trial_id <= MAX_INT else None
         if t is None:

@@ -15,6 +15,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
 from server.api.job_control import cancel
+from server.api.quotas import admit_jobs
 from server.api.training_schemas import TrainingRunCreate, TrainingRunOut
 from server.db.models import Image, Job, JobKind, JobStatus, LabelSet, ModelEntry, SuggestionSource, TrainingRun, User
 from server.jobs.train_job import bus_key
@@ -89,6 +90,8 @@ async def create_run(body: TrainingRunCreate, request: Request, p: Operator, s: 
         created_by=p.id,
     )
     s.add(run)
+    await s.flush()
+    await admit_jobs(s, services(request).settings, p.id, 1)
     await s.commit()
     runner = services(request).runner
     if runner is not None:

@@ -13,8 +13,9 @@ from fastapi.responses import StreamingResponse
 from fastapi.sse import format_sse_event
 from sqlalchemy import select
 
-from server.api.deps import Db, IdPath, Operator, Viewer, bearer, principal, services
+from server.api.deps import Db, Digits, IdPath, Operator, Viewer, bearer, principal, services
 from server.api.job_control import cancel
+from server.api.quotas import admit_jobs, check_time_cap
 from server.api.schemas import MAX_INT, EventOut, FailureCreate, FailureOut, TrialCreate, TrialOut, TrialPage
 from server.api.trial_views import failure_out, get_trial, trial_out
 from server.db.models import EventRecord, FailureRecord, FailureSource, Job, Role, Trial, Verdict
@@ -29,9 +30,12 @@ SSE_REAUTH_S = 5.0
 @router.post("", response_model=TrialOut, status_code=201, summary="Queue a trial")
 async def create_trial(body: TrialCreate, request: Request, p: Operator, s: Db) -> TrialOut:
     svc = services(request)
+    check_time_cap(svc.settings, body.time_cap_s)
     models = await perception_models(svc.sm, svc.settings, body.perception)
     trial = new_trial(svc.settings, body.model_dump(), user_id=p.id, models=models)
     s.add(trial)
+    await s.flush()
+    await admit_jobs(s, svc.settings, p.id, 1)
     await s.commit()
     if svc.runner is not None:
         svc.runner.wake()
@@ -44,10 +48,10 @@ async def list_trials(
     request: Request,
     p: Viewer,
     status: Annotated[str | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
-    tier: Annotated[int | None, Query(ge=0, le=2)] = None,
-    batch: Annotated[int | None, Query(ge=1, le=MAX_INT)] = None,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0, le=MAX_INT)] = 0,
+    tier: Annotated[int | None, Digits, Query(ge=0, le=2)] = None,
+    batch: Annotated[int | None, Digits, Query(ge=1, le=MAX_INT)] = None,
+    limit: Annotated[int, Digits, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Digits, Query(ge=0, le=MAX_INT)] = 0,
 ) -> Response:
     try:
         f = TrialFilters(status=status, tier=tier, batch=batch)
@@ -112,9 +116,9 @@ async def trial_events(
     trial_id: IdPath,
     request: Request,
     p: Viewer,
-    after: Annotated[int, Query(ge=0, le=MAX_INT, description="only events with id > after")] = 0,
+    after: Annotated[int, Digits, Query(ge=0, le=MAX_INT, description="only events with id > after")] = 0,
     type: Annotated[str | None, Query(pattern=r"^[a-z_]{1,32}$")] = None,
-    limit: Annotated[int, Query(ge=1, le=10000)] = 1000,
+    limit: Annotated[int, Digits, Query(ge=1, le=10000)] = 1000,
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
 ):
     # No request-scoped session here: a stream lives as long as the trial and must not hold a connection.

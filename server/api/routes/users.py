@@ -13,7 +13,8 @@ from server.api.deps import Admin, Db, IdPath, hashing, services
 from server.api.schemas import UserCreate, UserOut, UserPatch
 from server.db.base import utcnow
 from server.db.credentials import hash_password
-from server.db.models import Role, User, UserSession
+from server.db.models import ApiToken, Role, User, UserSession
+from server.db.usernames import named
 
 router = APIRouter(prefix="/users", tags=["users"])
 
@@ -24,7 +25,7 @@ def user_out(u: User) -> UserOut:
 
 @router.post("", response_model=UserOut, status_code=201)
 async def create_user(body: UserCreate, p: Admin, s: Db) -> UserOut:
-    if await s.scalar(select(User.id).where(User.username == body.username)) is not None:
+    if await s.scalar(select(User.id).where(named(body.username))) is not None:
         raise HTTPException(409, f"username {body.username!r} is taken")
     u = User(
         username=body.username, password_hash=await hashing(hash_password, body.password), role=body.role, active=True
@@ -89,6 +90,13 @@ async def patch_user(user_id: IdPath, body: UserPatch, p: Admin, request: Reques
         )
     if body.role is not None:
         u.role = body.role
+    if body.active is False:
+        # disabling ends every credential: enabling the account again must not bring old sessions or tokens back
+        now = utcnow()
+        for model in (UserSession, ApiToken):
+            await s.execute(
+                update(model).where(model.user_id == u.id, model.revoked_at.is_(None)).values(revoked_at=now)
+            )
     if body.active is not None:
         u.active = body.active
     await s.commit()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import logging
 import re
 from pathlib import Path
 from urllib.parse import quote, urlsplit
@@ -22,6 +23,7 @@ from websockets.asyncio.client import connect
 from server.api.deps import Db, IdPath, Principal, Viewer, optional_principal, principal, same_origin, services
 from server.api.routes.pages import DASHBOARD
 from server.api.trial_views import get_trial
+from server.api.viewer_tickets import Ticket
 from server.db.base import utcnow
 from server.db.models import ApiToken, Trial, User, UserSession
 from server.viz.relay import MAX_MESSAGE_BYTES, allowed
@@ -31,6 +33,10 @@ SUBPROTOCOL = f"viser-v{viser.__version__}"
 RECHECK_S = 15.0  # an open relay re-checks its credential this often
 # Stand-ins the sandboxed page needs before viser's own script runs (see the file)
 SANDBOX_SHIMS = DASHBOARD / "static" / "viewer-sandbox.js"
+
+# what a send or close raises once the other side has gone (uvicorn's ClientDisconnected is an OSError)
+_GONE = (WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError, OSError)
+log = logging.getLogger("sgtm.viewer")
 
 router = APIRouter(tags=["viewer"])
 pages = APIRouter(include_in_schema=False)
@@ -95,13 +101,17 @@ def _recording(request: Request, trial_id: int) -> Path:
     return services(request).settings.trials_dir / str(trial_id) / "scene.viser"
 
 
-async def _ticket_valid(conn: HTTPConnection, trial_id: int, ticket: str | None) -> bool:
-    """Whether ``ticket`` is genuine, for this trial, and its session or token still valid (not logged out,
-    revoked or expired) with an active user."""
+async def _ticket_valid(conn: HTTPConnection, trial_id: int, ticket: str | None) -> Ticket | None:
+    """The ticket, if it is genuine, for this trial, unexpired, and its session or token still valid (not logged
+    out, revoked or expired) with an active user; else None."""
+    t = services(conn).tickets.check(ticket, trial_id)  # type: ignore[arg-type]
+    return t if t is not None and await _credential_live(conn, t) else None
+
+
+async def _credential_live(conn: HTTPConnection, t: Ticket) -> bool:
+    """Whether the session or token a ticket was issued to is still valid, with an active user. An open relay
+    asks this, not the ticket's short life, which bounds only when a connection may start."""
     svc = services(conn)  # type: ignore[arg-type]
-    t = svc.tickets.check(ticket, trial_id)
-    if t is None:
-        return False
     now = utcnow()
     async with svc.sm() as s:
         cred = await s.get(UserSession if t.kind == "s" else ApiToken, t.credential_id)
@@ -112,7 +122,7 @@ async def _ticket_valid(conn: HTTPConnection, trial_id: int, ticket: str | None)
 
 
 @pages.get("/viewer/recordings/{trial_id}.viser")
-async def ticketed_recording(trial_id: int, request: Request) -> Response:
+async def ticketed_recording(trial_id: IdPath, request: Request) -> Response:
     """The recording for the sandboxed viewer page (no cookies there, so a ticket; any origin, as the sandboxed
     page's origin is opaque)."""
     if not await _ticket_valid(request, trial_id, request.query_params.get("ticket")):
@@ -180,13 +190,15 @@ def upstream_of(svc, trial_id: int, viewer: dict | None) -> str | None:
 
 
 @pages.websocket("/viewer/ws/{trial_id}")
-async def relay(ws: WebSocket, trial_id: int) -> None:
+async def relay(ws: WebSocket, trial_id: IdPath) -> None:
     """Pump frames between the browser and the trial's viser server. Signed-in users only: a viewer ticket for
     this trial (the sandboxed viewer page), or a session cookie from a page of this site. The browser's viser
     subprotocol is passed on (viser refuses a client of another version)."""
     ticket = ws.query_params.get("ticket")
+    checked: Ticket | None = None
     if ticket is not None:
-        if not await _ticket_valid(ws, trial_id, ticket):
+        checked = await _ticket_valid(ws, trial_id, ticket)
+        if checked is None:
             await ws.close(code=4401, reason="invalid or expired viewer ticket")
             return
     else:
@@ -239,8 +251,8 @@ async def relay(ws: WebSocket, trial_id: int) -> None:
         """End the relay once its credential is gone (logout, revoked token, disabled user)."""
         while True:
             await asyncio.sleep(RECHECK_S)
-            if ticket is not None:
-                if not await _ticket_valid(ws, trial_id, ticket):
+            if checked is not None:
+                if not await _credential_live(ws, checked):
                     return
             else:
                 try:
@@ -255,14 +267,18 @@ async def relay(ws: WebSocket, trial_id: int) -> None:
             asyncio.create_task(still_allowed()),
         ]
         try:
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
             for t in tasks:
                 t.cancel()
             for t in tasks:
-                with contextlib.suppress(
-                    asyncio.CancelledError, WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError
-                ):
+                # a browser or viser going away mid-send is how relays end, not an error
+                with contextlib.suppress(asyncio.CancelledError, *_GONE):
                     await t
-    with contextlib.suppress(RuntimeError):  # the browser already went away
+    if tasks[0] in done:
+        log.debug("viewer relay for trial %d: the browser closed it", trial_id)
+        return  # the browser closed the socket: nothing to close
+    try:
         await ws.close()
+    except _GONE:
+        log.debug("viewer relay for trial %d: the browser left before the close", trial_id)

@@ -81,3 +81,10 @@ document.addEventListener("DOMContentLoaded", () => {
   });
   document.body.addEventListener("htmx:afterSwap", () => showError(null, ""));
 });
+
+// Polling parts (hx-trigger "every …" with data-poll-visible-only) skip their request while the tab is hidden.
+document.addEventListener("htmx:confirm", (e) => {
+  if (document.visibilityState !== "visible" && e.target.closest && e.target.closest("[data-poll-visible-only]")) {
+    e.preventDefault();
+  }
+});

@@ -146,14 +146,20 @@ function renderTimeline() {
   const list = [...actions.values()].sort((a, b) => a.attempt - b.attempt || a.index - b.index);
   const total = Math.max(trial.clock_s, ...list.map((a) => a.start + (a.duration ?? 0)), 1);
   const attempts = new Set(list.map((a) => a.attempt)).size;
+  const spans = [];
   el.innerHTML = list.map((a) => {
     const i = attempts > 1 ? `${a.attempt}.${a.index}` : a.index;
     const d = a.duration ?? Math.max(trial.clock_s - a.start, 0);
-    const left = (100 * a.start) / total, width = Math.max((100 * d) / total, 0.5);
+    spans.push([(100 * a.start) / total, Math.max((100 * d) / total, 0.5)]);
     const label = `#${i} ${a.primitive} · ${d.toFixed(1)} s` + (a.outcome ? ` · ${a.outcome}` : " · running");
     return `<div class="tl-row"><span class="tl-label">${esc(label)}</span><span class="tl-track">` +
-      `<span class="tl-bar p-${esc(a.primitive)} ${a.outcome ? "o-" + esc(a.outcome) : "running"}" style="left:${left}%;width:${width}%" title="${esc(label)}"></span></span></div>`;
+      `<span class="tl-bar p-${esc(a.primitive)} ${a.outcome ? "o-" + esc(a.outcome) : "running"}" title="${esc(label)}"></span></span></div>`;
   }).join("");
+  // positions through the CSSOM: the page CSP refuses style attributes in markup
+  el.querySelectorAll(".tl-bar").forEach((bar, k) => {
+    bar.style.left = `${spans[k][0]}%`;
+    bar.style.width = `${spans[k][1]}%`;
+  });
 }
 
 function renderMetrics(r) {
