@@ -19,7 +19,10 @@ class Settings(BaseSettings):
     database_url: str | None = None  # None: SQLite (WAL) at data_dir/sgtm.db; postgresql://... for labs
     backend: Literal["sim", "robot"] = "sim"  # default for new trials; "robot" means a YuMi + PhoXi is attached
     robot_config: Path | None = None  # the lab config (TOML) of the attached YuMi and PhoXi
-    workers: int = Field(2, ge=1, le=64)  # simulated trials in parallel, each in its own process
+    workers: int = Field(2, ge=1, le=64)  # simulated trials in parallel, each in its own process (or Ray task)
+    # Simulated trials as Ray tasks on this cluster ("local": one started in this process with ``workers``
+    # CPUs) in place of local processes; events and frames come back to this service's database and disk
+    ray_address: str | None = None
 
     # Job runner
     heartbeat_s: float = Field(5.0, gt=0)

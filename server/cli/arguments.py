@@ -57,6 +57,7 @@ def service_settings(args: argparse.Namespace):
             "run_jobs": False if getattr(args, "no_runner", False) else None,
             "job_kinds": getattr(args, "kinds", None),
             "worker_name": getattr(args, "name", None),
+            "ray_address": getattr(args, "ray_address", None),
         }.items()
         if v is not None
     }

@@ -228,6 +228,12 @@ def register(sub, bench) -> None:
     sv.add_argument("--robot-config", type=Path, help="the lab config (TOML) of the YuMi and PhoXi (--backend robot)")
     sv.add_argument("--workers", type=int, help="simulated trials in parallel (default 2)")
     sv.add_argument(
+        "--ray",
+        dest="ray_address",
+        metavar="ADDRESS",
+        help="run simulated trials as tasks on this Ray cluster (local: start one here); needs sgtm[ray]",
+    )
+    sv.add_argument(
         "--no-runner", action="store_true", help="serve only: `sgtm worker` processes on the same database run jobs"
     )
     sv.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))
@@ -237,6 +243,9 @@ def register(sub, bench) -> None:
     add_db_arguments(wk)
     wk.add_argument("--kinds", type=_kinds, help="what it takes, comma-separated: sim,train,robot (default all)")
     wk.add_argument("--slots", dest="workers", type=int, help="simulated trials in parallel (default 2)")
+    wk.add_argument(
+        "--ray", dest="ray_address", metavar="ADDRESS", help="run its simulated trials as tasks on this Ray cluster"
+    )
     wk.add_argument("--name", help="names the jobs it runs in their worker id (letters, digits, . _ -)")
     wk.add_argument("--robot-config", type=Path, help="the lab config (TOML) of the YuMi and PhoXi it drives")
     wk.add_argument("--log-level", default="info", choices=("critical", "error", "warning", "info", "debug"))

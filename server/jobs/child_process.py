@@ -12,7 +12,7 @@ import signal
 import threading
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from multiprocessing.connection import Connection
-from typing import Any
+from typing import Any, Protocol
 
 Message = tuple[str, Any]  # (kind, payload); every child sends ("error", text) if it fails
 
@@ -65,6 +65,9 @@ class ChildProcess:
         self.process.start()
         child_conn.close()
 
+    def alive(self) -> bool:
+        return self.process.is_alive()
+
     def cancel(self) -> None:
         self._cancel.set()
 
@@ -104,8 +107,18 @@ def report_error(conn: Connection, e: BaseException) -> None:
         conn.send(("error", f"{type(e).__name__}: {e}"))
 
 
+class Supervised(Protocol):
+    """What ``supervise`` drives: a local ``ChildProcess``, or a trial's Ray task (``server/jobs/ray_trial.py``)."""
+
+    def alive(self) -> bool: ...
+    def cancel(self) -> None: ...
+    def kill(self) -> None: ...
+    def messages(self) -> AsyncIterator[Message]: ...
+    async def join(self) -> int | None: ...
+
+
 async def supervise(
-    proc: ChildProcess,
+    proc: Supervised,
     cancel: asyncio.Event,
     grace_s: float,
     handle: Callable[[str, Any], Awaitable[None]],
@@ -130,7 +143,7 @@ async def supervise(
         raise
     finally:
         canceller.cancel()
-        if proc.process.is_alive():
+        if proc.alive():
             proc.kill()
             with contextlib.suppress(Exception):
                 await proc.join()

@@ -19,8 +19,9 @@ from server.config import Settings
 from server.db.models import Job, JobKind, JobStatus, LabelSet, TrainingRun, Trial
 from server.jobs import store
 from server.jobs.bus import EventBus
-from server.jobs.child_process import supervise
+from server.jobs.child_process import Supervised, supervise
 from server.jobs.ingest import TrialIngest
+from server.jobs.ray_trial import RayCluster, RayTrial, TaskLost, write_file
 from server.jobs.robot_backend import NoRobot, RobotBackend
 from server.jobs.trial_process import TrialProcess
 from server.viz.live import VizHub
@@ -94,6 +95,8 @@ class JobRunner:
         self._stopping = False
         self.started = False
         self.recovered: list[store.Recovered] = []
+        # simulated trials as Ray tasks on a cluster, in place of local worker processes
+        self.cluster = RayCluster(settings.ray_address, settings.workers) if settings.ray_address else None
 
     @property
     def data_dir(self) -> Path:
@@ -139,6 +142,8 @@ class JobRunner:
                     await r.task
         if self._closing_views:  # recordings being written: let them finish
             await asyncio.wait(set(self._closing_views), timeout=60)
+        if self.cluster is not None:
+            await asyncio.to_thread(self.cluster.shutdown)
         self.started = False
 
     def wake(self) -> None:
@@ -296,6 +301,9 @@ class JobRunner:
             await store.finish(self.sm, r.job_id, status, error, wid=self.worker_id)
         except asyncio.CancelledError:
             raise
+        except TaskLost as e:
+            now = await store.requeue_lost(self.sm, r.job_id, self.worker_id, self.settings.sim_max_attempts, str(e))
+            log.warning("job %s lost its Ray task (%s): %s", r.job_id, e, now.value)
         except Exception as e:
             log.exception("job %s failed", r.job_id)
             await store.finish(self.sm, r.job_id, JobStatus.FAILED, f"{type(e).__name__}: {e}", wid=self.worker_id)
@@ -357,12 +365,20 @@ class JobRunner:
     async def _run_sim(self, r: _Running, spec: dict, attempt: int) -> tuple[JobStatus, str | None]:
         ingest = TrialIngest(self.sm, self.bus, self.data_dir, r.trial, attempt)
         ingest.dir.mkdir(parents=True, exist_ok=True)
-        proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice, scene=await self._open_view(r))
+        scene = await self._open_view(r)
+        proc: Supervised
+        if self.cluster is not None:
+            ray = await self.cluster.ray()
+            proc = await asyncio.to_thread(RayTrial, ray, spec, scene)
+        else:
+            proc = TrialProcess(spec, ingest.dir, nice=self.settings.worker_nice, scene=scene)
         error: str | None = None
 
         async def handle(kind: str, payload: Any) -> None:
             nonlocal error
-            if kind == "event":
+            if kind == "file":  # recorded on a Ray node: stored here before the event that names it
+                await asyncio.to_thread(write_file, ingest.dir, payload)
+            elif kind == "event":
                 await ingest.event(payload)
             elif kind == "scene" and self.viz is not None:
                 self.viz.push(r.trial, payload)

@@ -106,6 +106,28 @@ async def finish(
         return res.rowcount == 1
 
 
+async def requeue_lost(sm: async_sessionmaker, job_id: int, wid: str, max_attempts: int, why: str) -> JobStatus:
+    """A running simulated trial whose executor was lost (a Ray node or worker died): queued again while attempts
+    remain and no cancel is pending, else interrupted, naming why. Only while ``wid`` still owns it."""
+    async with sm() as s, s.begin():
+        job = await s.get(Job, job_id)
+        if job is None or job.status != JobStatus.RUNNING or job.worker_id != wid:
+            return job.status if job is not None else JobStatus.INTERRUPTED
+        again = not job.cancel_requested and job.attempt < min(job.max_attempts, max_attempts)
+        values: dict[str, Any] = {"cancel_requested": False}
+        if again:
+            values.update(status=JobStatus.QUEUED, worker_id=None, heartbeat_at=None, error=f"requeued: {why}")
+        else:
+            values.update(status=JobStatus.INTERRUPTED, finished_at=utcnow(), error=f"interrupted: {why}")
+        await s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status == JobStatus.RUNNING, Job.worker_id == wid)
+            .values(**values)
+            .execution_options(synchronize_session=False)
+        )
+        return values["status"]
+
+
 async def cancel_requested(sm: async_sessionmaker, ids: list[int]) -> set[int]:
     if not ids:
         return set()

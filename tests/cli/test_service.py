@@ -108,6 +108,16 @@ def test_bench_api_reports_latency_percentiles() -> None:
 def test_bench_dashboard_rejects_bad_counts_in_one_line() -> None:
     res = run("bench", "dashboard", "--trials", "0")
     assert res.returncode == 2 and "--trials" in res.stderr and "Traceback" not in res.stderr, res.stderr
+    res = run("bench", "soak", "--minutes", "0")
+    assert res.returncode == 2 and "--minutes" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+
+def test_serve_names_a_bad_trusted_proxy(tmp_path) -> None:
+    import os
+
+    res = run("serve", "--data-dir", str(tmp_path / "d"), env={**os.environ, "SGTM_TRUSTED_PROXIES": "10.0.0.1,proxy"})
+    assert res.returncode == 2 and "trusted_proxies" in res.stderr and "'proxy'" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
 
 
 def test_worker_and_no_runner_flags_name_their_problems(tmp_path) -> None:

@@ -1,0 +1,66 @@
+"""The service's simulated trials as Ray tasks (``sgtm serve --ray local``): a batch runs on the cluster and its
+trials look like local ones (events streamed back to the service's database, frame files shipped back to its
+disk); a task whose Ray worker is killed mid-trial is requeued as a new attempt once, then interrupted."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import httpx
+import pytest
+
+from server.testing.live_server import start, wait_for
+
+pytestmark = pytest.mark.slow
+
+
+def _kill_trial_task() -> bool:
+    """kill -9 the Ray worker running a trial (Ray titles it after the task)."""
+    return subprocess.run(["pkill", "-9", "-f", "ray::_trial_task"], capture_output=True).returncode == 0
+
+
+def test_a_batch_on_ray_and_a_lost_task(tmp_path) -> None:
+    srv = start(tmp_path / "data", workers=2, extra_args=("--ray", "local"), timeout_s=180)
+    try:
+        h, c = srv.token(), httpx.Client(base_url=srv.url, timeout=30)
+        batch = c.post("/api/batches", json={"tiers": [0], "per_tier": 2, "time_cap_s": 5}, headers=h).json()
+        ids = batch["trial_ids"]
+
+        def finished() -> list[dict] | None:
+            ts = [c.get(f"/api/trials/{i}", headers=h).json() for i in ids]
+            return ts if all(t["status"] not in ("queued", "running") for t in ts) else None
+
+        for t in wait_for(finished, 900, "the batch to finish on Ray"):
+            assert t["status"] == "succeeded" and t["actions"] >= 1, t
+            events = c.get(f"/api/trials/{t['id']}/events", headers=h).json()
+            assert events[0]["type"] == "trial_started" and events[-1]["type"] == "trial_finished"
+            frames = c.get(f"/api/trials/{t['id']}/frames", headers=h).json()
+            assert frames, "no frames came back from the Ray task"
+            png = c.get(frames[0]["urls"]["gray"], headers=h)
+            assert png.status_code == 200 and png.content[:4] == b"\x89PNG"
+        assert c.get(f"/api/batches/{batch['id']}", headers=h).json()["progress"]["succeeded"] == 2
+
+        tid = c.post("/api/trials", json={"tier": 0, "seed": 9, "time_cap_s": 900}, headers=h).json()["id"]
+        for attempt in (1, 2):
+            wait_for(
+                lambda a=attempt: (
+                    (t := c.get(f"/api/trials/{tid}", headers=h).json())["status"] == "running"
+                    and t["attempt"] == a
+                    and t["actions"] >= 1
+                ),
+                600,
+                f"attempt {attempt} under way",
+            )
+            deadline = time.monotonic() + 30
+            while not _kill_trial_task():
+                assert time.monotonic() < deadline, "no Ray worker runs the trial"
+                time.sleep(0.5)
+        t = wait_for(
+            lambda: (t := c.get(f"/api/trials/{tid}", headers=h).json())["status"] == "interrupted" and t,
+            120,
+            "the trial to be interrupted after its second loss",
+        )
+        assert "interrupted" in t["error"] and t["attempt"] == 2, t
+    finally:
+        srv.stop()
