@@ -189,7 +189,9 @@ def _bench_soak(args: argparse.Namespace) -> int:
 
     if args.minutes <= 0 or args.readers < 1 or args.streams < 0:
         raise CliError("--minutes must be positive, --readers at least 1 and --streams at least 0")
-    cfg = SoakConfig(minutes=args.minutes, readers=args.readers, streams=args.streams)
+    if args.trial_every <= 0:
+        raise CliError("--trial-every must be positive")
+    cfg = SoakConfig(minutes=args.minutes, readers=args.readers, streams=args.streams, trial_every_s=args.trial_every)
     ticks = int(args.minutes * 6) + 1
     with step_bar(not args.json, "bench soak", total=ticks, unit="10s") as step:
         out = run(cfg, args.database_url, step)
@@ -295,6 +297,7 @@ def register(sub, bench) -> None:
     bs.add_argument("--minutes", type=float, default=30.0)
     bs.add_argument("--readers", type=int, default=8, help="clients reading lists, trials, metrics and health")
     bs.add_argument("--streams", type=int, default=2, help="clients opening and closing SSE streams")
+    bs.add_argument("--trial-every", type=float, default=120.0, help="seconds between two short tier-0 launches")
     bs.add_argument("--database-url", help="a PostgreSQL server to use instead of SQLite (a scratch database)")
     bs.add_argument("--out", type=Path, help="also write the figures (with the memory samples) to this JSON file")
     bs.add_argument("--json", action="store_true")
