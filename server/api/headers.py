@@ -11,7 +11,8 @@ PAGE_CSP = (
     "connect-src 'self'; frame-src 'self'; frame-ancestors 'self'; base-uri 'self'; form-action 'self'; "
     "object-src 'none'"
 )
-ALWAYS = ((b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"same-origin"))
+ALWAYS = [(b"x-content-type-options", b"nosniff"), (b"referrer-policy", b"same-origin")]  # no route sets them
+CSP_HEADER = (b"content-security-policy", PAGE_CSP.encode())
 
 
 class SecurityHeaders:
@@ -25,12 +26,17 @@ class SecurityHeaders:
 
         async def with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                headers = list(message.get("headers", []))
-                names = {n.lower() for n, _ in headers}
-                headers += [(n, v) for n, v in ALWAYS if n not in names]
-                html = any(n.lower() == b"content-type" and v.startswith(b"text/html") for n, v in headers)
-                if html and b"content-security-policy" not in names:
-                    headers.append((b"content-security-policy", PAGE_CSP.encode()))
+                headers = list(message.get("headers", ()))
+                html = has_csp = False
+                for n, v in headers:
+                    n = n.lower()
+                    if n == b"content-type":
+                        html = v.startswith(b"text/html")
+                    elif n == b"content-security-policy":
+                        has_csp = True
+                headers += ALWAYS
+                if html and not has_csp:
+                    headers.append(CSP_HEADER)
                 message = {**message, "headers": headers}
             await send(message)
 

@@ -4,7 +4,8 @@ renderer. Physics and rendering run on one worker thread that owns the world, ne
 Motions follow time-parametrised paths at YuMi-like limits, every waypoint passes the reachability and
 singularity gate, and the robot's clock is simulated time. While nothing touches the cable and it is at rest
 (grippers open, the cable slower than ``quiescent_speed_mps`` and in equilibrium), free moves and waits skip the
-physics and only advance the clock: the world would not change.
+physics and only advance the clock: the world would not change. A wait also ends its physics early once the
+grippers and the cable have come to rest while held (a settle after a tracing pull).
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ class SimRobotConfig:
     quiescent_accel_mps2: float = 1.0
     stationary_speed_mps: float = 0.01  # gripper speed below which the camera may expose
     skip_quiescent: bool = True
+    # A wait checks this often whether the world has come to rest (grippers and cable still, the cable in
+    # equilibrium, held or not); at rest at two checks in a row (a swinging cable is not, at its turning point
+    # and a check later), the rest of the wait passes without physics.
+    rest_check_s: float = 0.1
     reach_cache_m: float = 0.002  # can_reach answers are shared between poses this close
     reach_cache_rad: float = 0.02  # (and this close in wrist angle)
 
@@ -268,14 +273,29 @@ class SimRobot:
         self._skipped_s += seconds
         self.wall.skipped_sim_s += seconds
 
+    def _still(self) -> bool:
+        """Whether time passing would change nothing: the grippers still, the cable at rest (held or not)."""
+        c, w = self.cfg, self.world
+        return w.grippers_speed() < c.quiescent_speed_mps and w.cable_at_rest(
+            c.quiescent_speed_mps, c.quiescent_accel_mps2
+        )
+
     def _wait(self, seconds: float) -> None:
         if seconds <= 0:
             return
         if self._quiescent():
             self._skip(seconds)
-        else:
-            with self.wall.timed("physics_s"):
-                self.world.advance(seconds)
+            return
+        w = self.world
+        end, still = w.time + seconds, 0
+        with self.wall.timed("physics_s"):
+            while w.time < end - 1e-9:
+                w.advance(min(self.cfg.rest_check_s, end - w.time))
+                still = still + 1 if self.cfg.skip_quiescent and self._still() else 0
+                if still >= 2:
+                    break
+        if end - w.time > 1e-9:
+            self._skip(end - w.time)
 
     async def wait(self, seconds: float) -> None:
         await self.run(lambda: self._wait(seconds))

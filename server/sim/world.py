@@ -222,6 +222,10 @@ class World:
         """Largest vertex speed component of the cable (m/s)."""
         return float(np.abs(self.data.qvel[self.cable.vel_idx]).max())
 
+    def grippers_speed(self) -> float:
+        """Largest joint speed of either gripper's x, y, z slides (m/s) and wrist (rad/s)."""
+        return float(max(np.abs(self.data.qvel[h.dof_adr]).max() for h in self.grippers.values()))
+
     def cable_at_rest(self, speed_mps: float, accel_mps2: float) -> bool:
         """Whether the cable is still and in equilibrium: every vertex slower than ``speed_mps`` and accelerating
         less than ``accel_mps2``. Speed alone is not enough: just after the jaws open, a cable that was held up or

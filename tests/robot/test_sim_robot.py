@@ -9,7 +9,7 @@ import pytest
 from server.core import Arm, Grip, Pose
 from server.robot.faults import CameraFault, Unreachable
 from server.robot.protocols import BimanualRobot, DepthCamera, GroundTruthSource
-from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot
+from server.robot.sim_robot import SimCamera, SimGroundTruth, SimRobot, SimRobotConfig
 from server.sim.world import World
 
 
@@ -135,3 +135,32 @@ def test_a_released_cable_falls_before_the_clock_only_shortcut_applies():
         assert w.time == t and r.time_s >= t + 2.0
     finally:
         r.close()
+
+
+def _held_and_lifted(skip: bool) -> tuple[SimRobot, float]:
+    w = World()
+    w.settle(0.3)
+    w.grasp(Arm.LEFT, Grip.PINCH, s=0.3)
+    r = SimRobot(w, SimRobotConfig(skip_quiescent=skip))
+    start = w.gripper_pose(Arm.LEFT)
+    asyncio.run(r.move({Arm.LEFT: Pose.top_down((start[0], start[1] + 0.05, 0.03))}, speed=0.1))
+    t = w.time
+    asyncio.run(r.wait(4.0))
+    return r, w.time - t
+
+
+def test_a_wait_stops_simulating_once_a_held_cable_has_come_to_rest():
+    """A settle with the jaws closed (tracing's 2 s after each pull, a re-grasp's settle on the table) simulates
+    until the cable is at rest, then only advances the clock: the held cable ends where a fully simulated wait
+    leaves it."""
+    fast, simulated_fast = _held_and_lifted(skip=True)
+    full, simulated_full = _held_and_lifted(skip=False)
+    try:
+        assert simulated_full == pytest.approx(4.0, abs=0.01)
+        assert 0.1 <= simulated_fast < 3.0  # it simulated the cable coming to rest, and skipped the rest
+        assert fast.time_s == pytest.approx(full.time_s, abs=0.01)
+        gap = np.linalg.norm(fast.world.cable_points() - full.world.cable_points(), axis=1).max()
+        assert gap < 0.003
+    finally:
+        fast.close()
+        full.close()
