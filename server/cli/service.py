@@ -183,6 +183,23 @@ def _bench_events(args: argparse.Namespace) -> int:
     return print_figures(out, describe, args.json)
 
 
+def _bench_scale(args: argparse.Namespace) -> int:
+    from server.bench.scale import describe, run
+    from server.cli.output import print_figures, step_bar
+
+    for p in (args.events, *args.log):
+        if not p.is_file():
+            raise CliError(f"{p}: no such file")
+    if any(n < 1 for n in args.writers):
+        raise CliError("--writers takes counts of at least 1")
+    with step_bar(not args.json, "bench scale") as step:
+        try:
+            out = run(args.events, args.log, args.database_url, args.writers, step)
+        except (ValueError, KeyError, json.JSONDecodeError) as e:
+            raise CliError(f"cannot read the recorded events or logs: {e}") from None
+    return print_figures(out, describe, args.json)
+
+
 def _bench_soak(args: argparse.Namespace) -> int:
     from server.bench.soak import SoakConfig, describe, run
     from server.cli.output import print_figures, step_bar
@@ -292,6 +309,22 @@ def register(sub, bench) -> None:
     )
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=_bench_events)
+
+    bc = bench.add_parser("scale", help="the scale model's terms: database ingest rate, events and core time per trial")
+    bc.add_argument(
+        "--events",
+        type=Path,
+        default=Path("docs/benchmarks/events-tier1-seed3.jsonl"),
+        help="a recorded trial's events.jsonl (sgtm trial --out DIR)",
+    )
+    bc.add_argument("--log", type=Path, nargs="*", default=[], help="protocol logs for the core time per trial")
+    bc.add_argument("--writers", type=int, nargs="+", default=[1, 2, 4, 8], help="concurrent trials writing")
+    bc.add_argument(
+        "--database-url",
+        help="a PostgreSQL server to measure instead of SQLite (the bench works in a scratch database and drops it)",
+    )
+    bc.add_argument("--json", action="store_true")
+    bc.set_defaults(func=_bench_scale)
 
     bs = bench.add_parser("soak", help="a mix of clients for M minutes: latency, 5xx, memory growth, descriptors")
     bs.add_argument("--minutes", type=float, default=30.0)
