@@ -48,7 +48,7 @@ class ResponseCache:
             age = time.monotonic() - at
             changed = version != self.counter.value
             if (not changed and age <= self.max_age_s) or age <= self.stale_ok_s:
-                if changed or age > self.max_age_s / 4:
+                if changed or age > self.max_age_s / 2:
                     self._refresh(key, build)  # refresh ahead, off this request's path
                 return body
         pending = self._building.get(key)
