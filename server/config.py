@@ -41,6 +41,9 @@ class Settings(BaseSettings):
     # the one-robot rule); never on a service with a lab config
     robot_standin: bool = False
     worker_alive_file: Path | None = None  # sgtm worker touches it every 10 s while its runner runs (health checks)
+    # The simulated cable's vertices (None: the simulator's 201); fewer halve a trial's physics for smoke tests of a
+    # deployment, but tight knots slip through a coarse cable. Trial processes read SGTM_SIM_CABLE_VERTICES too.
+    sim_cable_vertices: int | None = Field(None, ge=11, le=1001)
     viewer: bool = True  # a live 3-D view (viser on 127.0.0.1) and a .viser recording per trial
     # where a worker's viser servers listen, for web processes elsewhere to relay: keep it on a private network
     viewer_host: str = "127.0.0.1"

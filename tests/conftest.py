@@ -4,6 +4,8 @@ real ``sgtm serve`` process per module."""
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -13,6 +15,27 @@ from server.testing.live_server import LiveServer, start
 from server.testing.postgres import scratch_database
 
 PG_URL = os.environ.get("SGTM_TEST_PG_URL", "postgresql://postgres:postgres@127.0.0.1:5432/test")
+_START_STATES = "SGTM_START_STATE_CACHE"
+# The suite's trials (the service, workers, Ray, the CLI) test plumbing, not knot physics: they run on a coarser
+# cable, which halves their physics. The physics, perception and primitive tests build their worlds at the default.
+_TRIAL_CABLE = ("SGTM_SIM_CABLE_VERTICES", "101")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """One start-state cache for the whole run, fresh each run: the suite's trials share their start states (the
+    xdist workers and the service processes they start inherit the folder), and no state outlives the run."""
+    if hasattr(config, "workerinput"):
+        return
+    os.environ.setdefault(*_TRIAL_CABLE)
+    if _START_STATES not in os.environ:
+        where = tempfile.mkdtemp(prefix="sgtm-start-states-")
+        os.environ[_START_STATES] = config._sgtm_start_states = where  # type: ignore[attr-defined]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if where := getattr(config, "_sgtm_start_states", None):
+        shutil.rmtree(where, ignore_errors=True)
+        os.environ.pop(_START_STATES, None)
 
 
 @pytest.fixture

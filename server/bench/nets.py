@@ -31,7 +31,7 @@ def _median_ms(fn: Callable[[], Any], repeats: int) -> float:
 def run(repeats: int = 5, threads: int | None = None, progress: Progress | None = None) -> dict[str, Any]:
     import torch
 
-    from server.sim import tiers
+    from server.sim import start_cache
     from server.sim.render import Renderer
     from server.vision.backends import LearnedConfig, LearnedPerception
     from server.vision.learned import nets
@@ -70,7 +70,7 @@ def run(repeats: int = 5, threads: int | None = None, progress: Progress | None 
                 "params_m": round(sum(p.numel() for p in model.parameters()) * stages / 1e6, 2),
             }
     say("perceive step")
-    frame_state = tiers.generate(1, 0)
+    frame_state = start_cache.generate(1, 0, cache=start_cache.StartStateCache.from_env())
     capture = Renderer().render_world(frame_state.world)
     frame = to_frame(capture)
     with tempfile.TemporaryDirectory() as tmp:

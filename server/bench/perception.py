@@ -12,7 +12,7 @@ import numpy as np
 from server.core import CameraModel
 from server.jobs.composition import perception_for
 from server.sim import labels as sim_labels
-from server.sim import tiers, topology, tracing_views
+from server.sim import start_cache, tiers, topology, tracing_views
 from server.sim.render import Capture, Renderer
 from server.vision.backends import PerceptionBackend
 from server.vision.capture_folder import truth_from_labels
@@ -74,7 +74,7 @@ def run(
         tier, s = k % 3, seed + k
         say(f"scene {k + 1}/{n}: tier {tier} seed {s}")
         try:
-            state = tiers.generate(tier, s)
+            state = start_cache.generate(tier, s, cache=start_cache.StartStateCache.from_env())
         except tiers.StartStateError:
             skipped.append(s)  # no settled start state for this seed: reported, not scored
             continue

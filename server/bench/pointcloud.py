@@ -16,7 +16,7 @@ import numpy as np
 from server.bench.perception import to_frame
 from server.pointcloud import CloudConfig, Engine, fit_plane, outlier_mask, voxel_downsample
 from server.pointcloud.config import o3d_cloud, open3d
-from server.sim import tiers, tracing_views
+from server.sim import start_cache, tracing_views
 from server.sim.render import Renderer
 from server.vision.stop_condition import StopConditionConfig, crop_corners, crop_mask
 
@@ -61,7 +61,7 @@ def run(repeats: int = 5, seed: int = 0, flying: int = 2000, progress: Progress 
     say = progress or (lambda _msg: None)
     renderer = Renderer()
     say("tier-1 scene")
-    capture = renderer.render_world(tiers.generate(1, seed).world)
+    capture = renderer.render_world(start_cache.generate(1, seed, cache=start_cache.StartStateCache.from_env()).world)
     pts, valid = capture.points, capture.depth > 0
     origin = capture.camera.T_base_camera[:3, 3]
     noisy, moved = add_flying_pixels(pts, valid, origin, flying, seed)

@@ -15,6 +15,7 @@ from server.jobs.ray_batch import Lost
 from server.sgtm.metrics import wilson
 from server.sgtm.paper import PAPER_TABLES
 from server.sgtm.protocol import protocol, tables
+from server.sim.world import world_config_from_env
 
 
 def run(
@@ -31,10 +32,12 @@ def run(
     if not specs:
         return rows, []
     code = code_version()
+    cable_vertices = world_config_from_env().cable.n_vertices
 
     def finished(row: dict) -> None:
         if code is not None:
             row["code"] = code
+        row["cable_vertices"] = cable_vertices
         rows.append(row)
         if log is not None:
             trial_log.append(log, row)

@@ -31,8 +31,13 @@ def add_db_arguments(p: argparse.ArgumentParser) -> None:
 FLAGS = {"worker_name": "--name", "job_kinds": "--kinds"}  # settings whose flag is not their own name
 
 
-def _flag(loc: tuple) -> str:
+def _flag(loc: tuple, given: dict) -> str:
+    """Where a bad setting came from: its flag, or its ``SGTM_*`` variable when no flag gave it."""
     key = "_".join(map(str, loc[:1]))
+    if not key:
+        return "settings"
+    if key not in given:
+        return "SGTM_" + key.upper()
     return FLAGS.get(key) or "--" + "-".join(map(str, loc)).replace("_", "-")
 
 
@@ -64,7 +69,7 @@ def service_settings(args: argparse.Namespace):
     try:
         settings = Settings(**over)
     except ValidationError as e:
-        raise CliError("; ".join(f"{_flag(err['loc'])}: {err['msg']}" for err in e.errors())) from None
+        raise CliError("; ".join(f"{_flag(err['loc'], over)}: {err['msg']}" for err in e.errors())) from None
     try:
         normalise_url(settings.db_url)
     except Exception as e:

@@ -27,12 +27,7 @@ def _check_port(host: str, port: int) -> None:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
-    from server.api.transport import ConnectionLimits, uvicorn_options
-    from server.app import create_app
-
-    settings = service_settings(args)
+    settings = service_settings(args)  # checked before the app's imports (seconds), so a bad flag fails at once
     _check_port(settings.host, settings.port)
     if (
         settings.backend == "robot"
@@ -61,6 +56,11 @@ def _serve(args: argparse.Namespace) -> int:
         f"backend {settings.backend}; {jobs}; {db})",
         flush=True,
     )
+    import uvicorn
+
+    from server.api.transport import ConnectionLimits, uvicorn_options
+    from server.app import create_app
+
     limits = ConnectionLimits(
         header_timeout_s=settings.header_timeout_s,
         body_timeout_s=settings.body_timeout_s,
@@ -90,9 +90,7 @@ def _worker(args: argparse.Namespace) -> int:
     import asyncio
     import logging
 
-    from server.jobs.worker import run_worker
-
-    settings = service_settings(args)
+    settings = service_settings(args)  # before the runner's imports, as in ``sgtm serve``
     if settings.robot_config is not None:
         from server.robot.lab_config import LabConfig, LabConfigError
 
@@ -100,6 +98,8 @@ def _worker(args: argparse.Namespace) -> int:
             LabConfig.load(settings.robot_config)
         except LabConfigError as e:
             raise CliError(str(e)) from e
+    from server.jobs.worker import run_worker
+
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     asyncio.run(run_worker(settings, announce=lambda m: print(m, flush=True)))
     return 0

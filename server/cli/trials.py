@@ -163,6 +163,25 @@ def _bench_trials(args: argparse.Namespace) -> int:
         raise CliError(
             f"{log} holds trials of policy {p!r} with perception {b!r}; resume it with those, or log to another file"
         )
+    from server.sim.world import CABLE_VERTICES_ENV, WorldConfig, world_config_from_env
+
+    try:
+        vertices = world_config_from_env().cable.n_vertices
+    except ValueError as e:
+        raise CliError(str(e)) from e
+    default = WorldConfig().cable.n_vertices
+    logged = {r.get("cable_vertices", default) for r in done} - {vertices}
+    if logged:
+        raise CliError(
+            f"{log} holds trials on a {min(logged)}-vertex cable and {CABLE_VERTICES_ENV} gives {vertices}; "
+            "resume it with the same cable, or log to another file"
+        )
+    if vertices != default:
+        print(
+            f"note: {CABLE_VERTICES_ENV}={vertices}: a coarser cable than the protocol's {default} vertices, "
+            "on which tight knots can slip through; these are not the protocol's figures",
+            file=sys.stderr,
+        )
     todo = trial_log.pending(specs, done)
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="trial", desc="protocol", file=sys.stderr)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from server.core import TrialSpec
 from server.robot.session import RobotSession
 from server.robot.sim_robot import SimCamera, SimCameraConfig, SimGroundTruth, SimRobot, SimRobotConfig
-from server.sim import tiers
-from server.sim.world import WorldConfig
+from server.sim import start_cache
+from server.sim.world import WorldConfig, world_config_from_env
 
 
 def build_sim_session(
@@ -16,15 +16,17 @@ def build_sim_session(
     robot_cfg: SimRobotConfig | None = None,
     camera_cfg: SimCameraConfig | None = None,
 ) -> RobotSession:
-    """Generate and settle the spec's (tier, seed) start state and put the simulated robot and camera on it."""
-    state = tiers.generate(
+    """The spec's (tier, seed) start state, from the start-state cache or generated and settled, with the simulated
+    robot and camera on it. Without ``world_cfg``, the default world with ``SGTM_SIM_CABLE_VERTICES`` applied."""
+    state = start_cache.generate(
         spec.tier,
         spec.seed,
         knot=spec.knot,
         tightness=spec.tightness,
         position=spec.position,
         separation=spec.separation,
-        world_cfg=world_cfg,
+        world_cfg=world_cfg or world_config_from_env(),
+        cache=start_cache.StartStateCache.from_env(),
     )
     world = state.world
     world.teleport_grippers_home()

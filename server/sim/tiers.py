@@ -65,6 +65,7 @@ class StartState:
     wall_s: float
     state: WorldState
     rejected: list[str] = field(default_factory=list)  # why earlier attempts were regenerated
+    cached: bool = False  # loaded from the start-state cache instead of generated
 
     def summary(self) -> dict:
         cfg = self.world.cfg.cable
@@ -80,6 +81,7 @@ class StartState:
             "sim_time_s": round(self.sim_time_s, 4),
             "wall_s": round(self.wall_s, 3),
             "rejected": self.rejected,
+            "cached": self.cached,
         }
 
 

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -57,6 +58,26 @@ class WorldConfig:
     # a settled cable crept 18.7 mm in 3 s with pyramidal cones, 1.2 mm with these).
     cone: str = "elliptic"
     impratio: float = 10.0
+
+
+CABLE_VERTICES_ENV = "SGTM_SIM_CABLE_VERTICES"
+
+
+def world_config_from_env() -> WorldConfig:
+    """The default world, with the cable's vertex count from ``SGTM_SIM_CABLE_VERTICES`` when it is set: a coarser
+    cable halves a trial's physics for smoke tests of a deployment and for throughput work, but knots pulled tight
+    slip through it (5 of 12 at 151 vertices), so protocol figures keep the default."""
+    raw = os.environ.get(CABLE_VERTICES_ENV, "").strip()
+    cfg = WorldConfig()
+    if not raw:
+        return cfg
+    try:
+        n = int(raw)
+    except ValueError:
+        raise ValueError(f"{CABLE_VERTICES_ENV} must be a whole number of cable vertices, got {raw!r}") from None
+    if not 11 <= n <= 1001:
+        raise ValueError(f"{CABLE_VERTICES_ENV} must be between 11 and 1001, got {n}")
+    return replace(cfg, cable=replace(cfg.cable, n_vertices=n))
 
 
 @dataclass(frozen=True)

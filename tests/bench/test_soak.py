@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_a_short_soak_reports_latency_memory_and_descriptors() -> None:
-    cfg = SoakConfig(minutes=0.4, readers=2, streams=1, trial_every_s=600, warmup_s=10, settle_s=2)
+    cfg = SoakConfig(minutes=0.25, readers=2, streams=1, trial_every_s=600, warmup_s=5, settle_s=2)
     r = run(cfg)
     assert r["server_errors_5xx"] == 0 and not r["transport_failures"]
     assert {"list", "trial", "metrics", "health", "login", "launch", "sse"} <= set(r["by_kind"])

@@ -1,6 +1,7 @@
 """Protocol logs: a run resumes from its log without running a trial twice, and the report reads the log."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -12,8 +13,9 @@ from server.core import TrialSpec
 SGTM = [sys.executable, "-m", "server.cli"]
 
 
-def sgtm(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*SGTM, *args], capture_output=True, text=True, timeout=900)
+def sgtm(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    full = {**os.environ, **(env or {})}
+    return subprocess.run([*SGTM, *args], capture_output=True, text=True, timeout=900, env=full)
 
 
 def _row(seed: int) -> dict:
@@ -70,6 +72,13 @@ def test_resume_runs_only_the_missing_trials_and_reports_the_whole_log(tmp_path)
     other = sgtm(*[a if a != "oracle" else "classical" for a in common], "--per-tier", "3", "--resume")
     assert other.returncode == 2 and "perception 'oracle'" in other.stderr
     assert all("action_mix" in r["result"] for r in rows)
+    # the suite's trials run on its coarse cable: the log says so, and never mixes in trials on another cable
+    cable = int(os.environ["SGTM_SIM_CABLE_VERTICES"])
+    assert {r["cable_vertices"] for r in rows} == {cable} and "not the protocol's figures" in more.stderr
+    mixed = sgtm(*common, "--per-tier", "4", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "151"})
+    assert mixed.returncode == 2 and f"{cable}-vertex cable" in mixed.stderr, mixed.stderr
+    bad = sgtm(*common, "--per-tier", "4", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "many"})
+    assert bad.returncode == 2 and "SGTM_SIM_CABLE_VERTICES must be a whole number" in bad.stderr, bad.stderr
     rep = sgtm("trials", "report", str(log), "--json")
     assert rep.returncode == 0, rep.stderr
     t0 = json.loads(rep.stdout)["tiers"]["0"]

@@ -131,3 +131,11 @@ def test_worker_and_no_runner_flags_name_their_problems(tmp_path) -> None:
     assert res.returncode == 2 and "--name: String should match" in res.stderr and "Traceback" not in res.stderr
     res = run("serve", "--backend", "robot", "--data-dir", str(tmp_path))
     assert res.returncode == 2 and "--no-runner" in res.stderr
+
+
+def test_serve_names_a_bad_cable_vertex_count(tmp_path) -> None:
+    import os
+
+    res = run("serve", "--data-dir", str(tmp_path / "d"), env={**os.environ, "SGTM_SIM_CABLE_VERTICES": "5"})
+    assert res.returncode == 2 and "SGTM_SIM_CABLE_VERTICES: " in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1

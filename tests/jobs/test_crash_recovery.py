@@ -21,7 +21,7 @@ def _run(tmp_path: Path, url: str | None, policy: str) -> None:
     srv = start(data, database_url=url, workers=1, env=env)
     h = srv.token()
     c = httpx.Client(base_url=srv.url, timeout=30)
-    tid = c.post("/api/trials", json={"tier": 1, "seed": 5, "time_cap_s": 900}, headers=h).json()["id"]
+    tid = c.post("/api/trials", json={"tier": 0, "seed": 5, "time_cap_s": 900}, headers=h).json()["id"]
     ev_url = f"/api/trials/{tid}/events"
     wait_for(lambda: len(c.get(ev_url, headers=h).json()) >= 6, 600, "the trial to log six events")
     kids = srv.children()

@@ -32,7 +32,7 @@ def test_a_batch_on_ray_and_a_lost_task(tmp_path) -> None:
             return ts if all(t["status"] not in ("queued", "running") for t in ts) else None
 
         for t in wait_for(finished, 900, "the batch to finish on Ray"):
-            assert t["status"] == "succeeded" and t["actions"] >= 1, t
+            assert t["status"] == "succeeded" and t["actions"] >= 1, (t["status"], t["error"])
             events = c.get(f"/api/trials/{t['id']}/events", headers=h).json()
             assert events[0]["type"] == "trial_started" and events[-1]["type"] == "trial_finished"
             frames = c.get(f"/api/trials/{t['id']}/frames", headers=h).json()

@@ -40,7 +40,7 @@ async def _trial(rig, spec: TrialSpec):
 
 
 async def test_a_short_trial_runs_through_the_wire_protocols():
-    spec = TrialSpec(tier=0, seed=0, perception="classical", time_cap_s=45.0)
+    spec = TrialSpec(tier=0, seed=0, perception="classical", time_cap_s=10.0)
     async with hil_rig(spec) as rig:
         result = await _trial(rig, spec)
         kinds = {k for _, k in rig.emulator.commands}
@@ -78,7 +78,7 @@ async def test_a_trial_launched_through_the_service_runs_on_sgtm_hil_serve(tmp_p
         robot = LabRobot(LabConfig.load(lab))
         async with running_app(tmp_path / "data", db_url, backend="robot", robot=robot) as (app, client):
             api = await make_api(app, client)
-            body = {"tier": 0, "seed": 1, "time_cap_s": 40, "backend": "robot", "perception": "classical"}
+            body = {"tier": 0, "seed": 1, "time_cap_s": 10, "backend": "robot", "perception": "classical"}
             tid = (await client.post("/api/trials", json=body, headers=api.auth("operator"))).json()["id"]
             end = asyncio.get_running_loop().time() + 300
             while asyncio.get_running_loop().time() < end:

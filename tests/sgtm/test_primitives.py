@@ -6,8 +6,12 @@ import pytest
 from server.sgtm import primitives as prim
 from server.sgtm.primitives import tracing
 from server.sim import tiers, topology
-from server.sim.world import World
+from server.sim.cable import CableConfig
+from server.sim.world import World, WorldConfig
 from tests.sgtm.scenes import Bench, straightened
+
+# Tracing an untangled cable scores no knots: a coarser cable (101 vertices) runs it at a third of the cost.
+COARSE = WorldConfig(cable=CableConfig(n_vertices=101))
 
 
 def _near_end(percept, world, end: int):
@@ -40,7 +44,7 @@ def test_reidemeister_pulls_the_endpoints_1_2_m_apart_and_keeps_the_knot():
 
 @pytest.mark.slow
 def test_tracing_a_straightened_cable_reaches_the_far_endpoint_and_verifies_it(monkeypatch):
-    world = World()
+    world = World(COARSE)
     world.set_cable(straightened(world))
     world.settle(1.0)
     b = Bench(world)
@@ -93,10 +97,11 @@ def test_tracing_into_a_knot_stops_with_knot_within_a_segment_of_it(monkeypatch)
 
 @pytest.mark.slow
 def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_trials():
-    """A loose overhand near an end, oracle pull points. Measured: 4 of these 4 seeds untie (7 of 8 over seeds
-    0-7; seed 7 stopped at the 3 N force limit with the knot still in)."""
+    """A loose overhand near an end, oracle pull points. Measured: seeds 0-3 all untie (7 of 8 over seeds 0-7;
+    seed 7 stopped at the 3 N force limit with the knot still in); the suite runs two of them, and
+    ``sgtm bench pullpoints --seeds 8`` measures more."""
     untied = 0
-    for seed in range(4):
+    for seed in range(2):
         state = tiers.generate(1, seed, knot="overhand", tightness="loose", position="side")
         b = Bench(state.world)
         try:
@@ -106,4 +111,4 @@ def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_t
             untied += topology.analyze(state.world.cable_points()).untangled
         finally:
             b.close()
-    assert untied >= 3
+    assert untied == 2

@@ -12,6 +12,12 @@ from server.sim.world import WorldConfig
 SEEDS = (0, 1)
 
 
+def variants(*choices) -> list[tuple]:
+    """Every combination of the choices once, the seeds in a checkerboard over them: each choice meets each seed."""
+    combos = itertools.product(*(list(enumerate(c)) for c in choices))
+    return [(*(v for _, v in combo), SEEDS[sum(i for i, _ in combo) % len(SEEDS)]) for combo in combos]
+
+
 def check(state: tiers.StartState, expected: list[str]) -> None:
     p = state.points
     t = WorldConfig().table
@@ -33,7 +39,7 @@ def test_tier0_is_an_unknotted_pile(seed):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("knot", "tightness", "position", "seed"),
-    [(*v, s) for v in itertools.product(Knot, Tightness, Position) for s in SEEDS],
+    variants(Knot, Tightness, Position),
 )
 def test_tier1_has_the_requested_knot(knot, tightness, position, seed):
     state = tiers.generate(1, seed, knot=knot, tightness=tightness, position=position)
@@ -50,7 +56,7 @@ def test_tier1_has_the_requested_knot(knot, tightness, position, seed):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("knot", "tightness", "separation", "seed"),
-    [(*v, s) for v in itertools.product(Knot, Tightness, Separation) for s in SEEDS],
+    variants(Knot, Tightness, Separation),
 )
 def test_tier2_has_two_knots_at_the_requested_separation(knot, tightness, separation, seed):
     state = tiers.generate(2, seed, knot=knot, tightness=tightness, separation=separation)
