@@ -145,7 +145,7 @@ class StartStateCache:
         }
         self.root.mkdir(parents=True, exist_ok=True)
         for suffix, write in (
-            (".npz", lambda f: np.savez(f, **arrays)),
+            (".npz", lambda f: np.savez(f, allow_pickle=False, **arrays)),
             (".json", lambda f: f.write(json.dumps(meta).encode())),
         ):
             fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{key}", suffix=suffix)
@@ -178,7 +178,9 @@ def generate(
     hit = cache.load(key, tier, seed, overrides, world) if cache is not None else None
     if hit is not None:
         return hit
-    state = tiers.generate(tier, seed, **overrides, cfg=cfg, world=world)
+    state = tiers.generate(
+        tier, seed, knot=knot, tightness=tightness, position=position, separation=separation, cfg=cfg, world=world
+    )
     # Continue from the restored snapshot, as a cache hit does: the step after a restore sees the contacts of a
     # forward pass, not of the last step, so this keeps a trial's run the same whether or not the cache had it.
     world.restore_state(state.state)
