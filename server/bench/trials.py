@@ -37,7 +37,7 @@ def run(
     def finished(row: dict) -> None:
         if code is not None:
             row["code"] = code
-        row["cable_vertices"] = cable_vertices
+        row.setdefault("cable_vertices", cable_vertices)  # the trial's own count when it reported one
         rows.append(row)
         if log is not None:
             trial_log.append(log, row)

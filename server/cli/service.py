@@ -11,9 +11,13 @@ import os
 import socket
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from server.cli.arguments import add_db_arguments, service_settings
 from server.cli.output import CliError
+
+if TYPE_CHECKING:
+    from server.config import Settings
 
 
 def _check_port(host: str, port: int) -> None:
@@ -24,6 +28,19 @@ def _check_port(host: str, port: int) -> None:
         except OSError as e:
             why = "is in use" if e.errno == errno.EADDRINUSE else f"cannot be bound ({e.strerror})"
             raise CliError(f"--port {port} on {host} {why}") from None
+
+
+def _warn_coarse_cable(settings: Settings) -> None:
+    """Say so when this process's simulated trials run on another cable than the protocol's."""
+    from server.sim.world import CABLE_VERTICES_ENV, WorldConfig
+
+    default = WorldConfig().cable.n_vertices
+    if settings.sim_cable_vertices not in (None, default):
+        print(
+            f"sgtm: warning: {CABLE_VERTICES_ENV}={settings.sim_cable_vertices}: simulated trials run on a coarser "
+            f"cable than the protocol's {default} vertices (for smoke tests, not for figures)",
+            file=sys.stderr,
+        )
 
 
 def _serve(args: argparse.Namespace) -> int:
@@ -46,6 +63,7 @@ def _serve(args: argparse.Namespace) -> int:
             LabConfig.load(settings.robot_config)
         except LabConfigError as e:
             raise CliError(str(e)) from e
+    _warn_coarse_cable(settings)
     if settings.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"sgtm: warning: listening on {settings.host}, not loopback: put it behind HTTPS", file=sys.stderr)
     shown = "localhost" if settings.host in ("127.0.0.1", "::1") else settings.host
@@ -100,6 +118,7 @@ def _worker(args: argparse.Namespace) -> int:
             raise CliError(str(e)) from e
     from server.jobs.worker import run_worker
 
+    _warn_coarse_cable(settings)
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     asyncio.run(run_worker(settings, announce=lambda m: print(m, flush=True)))
     return 0

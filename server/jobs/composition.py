@@ -14,7 +14,7 @@ from server.core import Observation, TrialSpec
 from server.robot.session import RobotSession
 from server.robot.sim_session import build_sim_session
 from server.sgtm.config import SGTMConfig
-from server.sgtm.events import TrialEvent
+from server.sgtm.events import TrialEvent, TrialStarted
 from server.sgtm.recording import TrialRecorder
 from server.sgtm.trial import TrialLoop, TrialRun
 from server.vision.backends import LearnedPerception, make
@@ -109,4 +109,8 @@ async def run_sim_trial(
 def run_sim_trial_sync(spec: TrialSpec, out: str | None = None) -> dict:
     """Process-pool entry point: one trial, its result as a dict (the spec attached)."""
     run = asyncio.run(run_sim_trial(spec, TrialSinks(record_to=Path(out) if out else None)))
-    return {"spec": spec.to_dict(), "result": run.result.to_dict()}
+    started = next((e for e in run.events if isinstance(e, TrialStarted)), None)
+    row: dict = {"spec": spec.to_dict(), "result": run.result.to_dict()}
+    if started is not None and "n_vertices" in started.start_state:
+        row["cable_vertices"] = started.start_state["n_vertices"]  # what this process simulated, wherever it ran
+    return row

@@ -9,6 +9,7 @@ import hashlib
 import json
 import logging
 import os
+import platform
 import tempfile
 import time
 from dataclasses import dataclass
@@ -25,24 +26,29 @@ from server.sim.world import World, WorldConfig, WorldState
 
 log = logging.getLogger(__name__)
 ENV_VAR = "SGTM_START_STATE_CACHE"  # a folder, or "off"; unset: ~/.cache/sgtm/start-states
-FORMAT = 1  # bump when the file layout changes
+FORMAT = 2  # bump when the file layout changes
 
 
 @cache
 def code_fingerprint() -> str:
     """A hash of the code that builds and steps start states: the simulator and core sources, MuJoCo, NumPy."""
-    h = hashlib.sha256(f"{FORMAT} mujoco {mujoco.__version__} numpy {np.__version__}".encode())
+    import numba
+
+    versions = f"{FORMAT} mujoco {mujoco.__version__} numpy {np.__version__} numba {numba.__version__}"
+    # the machine too: floating point may differ across CPUs, and a cache folder can be shared between nodes
+    h = hashlib.sha256(f"{versions} {platform.machine()} {platform.processor()}".encode())
     here = Path(__file__).resolve().parent
     for folder in (here, here.parent / "core"):
-        for src in sorted(folder.glob("*.py")):
-            h.update(src.name.encode())
+        for src in sorted(folder.rglob("*.py")):
+            h.update(str(src.relative_to(folder)).encode())
             h.update(src.read_bytes())
     return h.hexdigest()
 
 
 @dataclass(frozen=True)
 class StartStateCache:
-    """A folder of start states, one ``.npz`` (physics) and one ``.json`` (the rest) per key."""
+    """A folder of start states, one ``.npz`` per key: the physics arrays and the rest as a JSON string, so one
+    rename replaces a state whole."""
 
     root: Path
 
@@ -69,17 +75,19 @@ class StartStateCache:
         return hashlib.sha256((code_fingerprint() + text).encode()).hexdigest()[:32]
 
     def load(self, key: str, tier: int, seed: int, overrides: dict, world: World) -> tiers.StartState | None:
-        """The stored start state put into ``world``, or None when there is none (or it cannot be read)."""
-        meta_path, arrays_path = self.root / f"{key}.json", self.root / f"{key}.npz"
+        """The stored start state put into ``world``, or None when there is none. A file that cannot be read or
+        does not fit this world is a miss, and is removed so that the next run writes it again."""
+        path = self.root / f"{key}.npz"
+        if not path.is_file():
+            return None
         t0 = time.perf_counter()
         try:
-            meta = json.loads(meta_path.read_text())
-            with np.load(arrays_path, allow_pickle=False) as z:
+            with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
-            if meta.get("key") != key or arrays["physics"].shape != (
-                mujoco.mj_stateSize(world.model, World.STATE_SPEC),
-            ):
-                return None
+            meta = json.loads(str(arrays.pop("meta")))
+            size = mujoco.mj_stateSize(world.model, World.STATE_SPEC)
+            if meta.get("key") != key or arrays["physics"].shape != (size,):
+                raise ValueError("the state does not fit this world")
             state = WorldState(
                 physics=arrays["physics"],
                 grips={Arm(a): Grip(g) for a, g in meta["grips"].items()},
@@ -92,20 +100,26 @@ class StartStateCache:
                 rings={Arm(a): bool(v) for a, v in meta["rings"].items()},
                 twist_friction=arrays.get("twist_friction"),
             )
-        except (OSError, ValueError, KeyError, TypeError, json.JSONDecodeError):
-            return None
-        world.restore_state(state)
-        topo = meta["topology"]
-        return tiers.StartState(
-            spec=sample_spec(tier, seed, **overrides),
-            world=world,
-            points=arrays["points"],
-            topology=topology.Topology(
+            topo = meta["topology"]
+            found = topology.Topology(
                 topo["knot_type"],
                 int(topo["determinant"]),
                 float(topo["alexander_omega"]),
                 tuple((float(a), float(b), str(t)) for a, b, t in topo["intervals"]),
-            ),
+            )
+            world.restore_state(state)
+        except Exception as e:  # any damage (zip, JSON, shapes) is a miss, never a failed trial
+            log.warning(
+                "start-state cache: %s unreadable (%s: %s); generating the state again", path, type(e).__name__, e
+            )
+            path.unlink(missing_ok=True)
+            world.reset()
+            return None
+        return tiers.StartState(
+            spec=sample_spec(tier, seed, **overrides),
+            world=world,
+            points=arrays["points"],
+            topology=found,
             attempts=int(meta["attempts"]),
             sim_time_s=float(meta["sim_time_s"]),
             wall_s=time.perf_counter() - t0,
@@ -143,19 +157,16 @@ class StartStateCache:
             "sim_time_s": state.sim_time_s,
             "rejected": state.rejected,
         }
+        arrays["meta"] = np.array(json.dumps(meta))
         self.root.mkdir(parents=True, exist_ok=True)
-        for suffix, write in (
-            (".npz", lambda f: np.savez(f, allow_pickle=False, **arrays)),
-            (".json", lambda f: f.write(json.dumps(meta).encode())),
-        ):
-            fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{key}", suffix=suffix)
-            try:
-                with os.fdopen(fd, "wb") as f:
-                    write(f)
-                os.replace(tmp, self.root / f"{key}{suffix}")
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+        fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{key}", suffix=".npz")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **arrays)  # type: ignore[arg-type]  # numeric and string arrays only: no pickles
+            os.replace(tmp, self.root / f"{key}.npz")
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
 
 def generate(

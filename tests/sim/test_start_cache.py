@@ -1,6 +1,8 @@
 """The start-state cache: a stored start state loads into a new world exactly, and the run that follows is the one
 a freshly generated state gives; anything that shapes the state changes the key; a damaged file is a miss."""
 
+import io
+import json
 from pathlib import Path
 
 import numpy as np
@@ -52,17 +54,38 @@ def test_the_key_covers_every_input_that_shapes_the_state() -> None:
     assert len({key, *others}) == 1 + len(others)
 
 
-def test_a_damaged_or_foreign_file_is_a_miss(tmp_path: Path) -> None:
+def test_a_damaged_or_foreign_file_is_a_miss_and_is_written_again(tmp_path: Path) -> None:
     cache = StartStateCache(tmp_path)
     state = start_cache.generate(0, 4, cache=cache)
-    (meta,) = tmp_path.glob("*.json")
-    key = meta.stem
+    (path,) = tmp_path.glob("*.npz")
+    key, good = path.stem, path.read_bytes()
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
     overrides = {"knot": None, "tightness": None, "position": None, "separation": None}
-    meta.write_text("{not json")
-    assert cache.load(key, 0, 4, overrides, state.world) is None
-    (tmp_path / f"{key}.npz").write_bytes(b"PK\x03\x04 truncated")
-    assert cache.load(key, 0, 4, overrides, state.world) is None
+
+    def saved(**changes) -> bytes:
+        buf = io.BytesIO()
+        np.savez(buf, **{**arrays, **changes})
+        return buf.getvalue()
+
+    damaged = {
+        "truncated zip": good[: len(good) // 2],
+        "empty file": b"",
+        "physics of another world": saved(physics=np.zeros(7)),
+        "metadata without the topology": saved(
+            meta=np.array(json.dumps({k: v for k, v in meta.items() if k != "topology"}))
+        ),
+        "metadata of another key": saved(meta=np.array(json.dumps({**meta, "key": "0" * 32}))),
+    }
+    for why, content in damaged.items():
+        path.write_bytes(content)
+        assert cache.load(key, 0, 4, overrides, state.world) is None, why
+        assert not path.exists(), why  # removed, so the next run writes it again
     assert cache.load("0" * 32, 0, 4, overrides, state.world) is None
+    again = start_cache.generate(0, 4, cache=cache)
+    assert not again.cached and path.is_file()
+    assert np.array_equal(again.points, state.points)
 
 
 @pytest.mark.parametrize(("value", "expected"), [("off", None), ("/tmp/x", Path("/tmp/x"))])
