@@ -62,12 +62,8 @@ def _describe(result) -> list[str]:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from server.vision.learned.config import Arch, NetConfig, Role, TrainConfig
-    from server.vision.learned.data import DatasetError
-    from server.vision.learned.model_file import ModelFileError
-    from server.vision.learned.training import Trainer
+    from server.vision.learned.data import DatasetError, trainable
 
     role = Role(args.role)
     try:
@@ -84,7 +80,15 @@ def _train(args: argparse.Namespace) -> int:
         raise CliError(str(e)) from None
     out = args.out or Path("runs") / "train" / f"{role.value}-{net.arch.value}-seed{args.seed}"
     try:
-        samples = _samples(args)
+        samples = trainable(_samples(args), role)  # bad data is named before torch is imported (seconds)
+    except DatasetError as e:
+        raise CliError(str(e)) from None
+    from tqdm import tqdm
+
+    from server.vision.learned.model_file import ModelFileError
+    from server.vision.learned.training import Trainer
+
+    try:
         trainer = Trainer(net, cfg, samples, out, meta={"source": _source(args)})
     except DatasetError as e:
         raise CliError(str(e)) from None

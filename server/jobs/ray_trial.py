@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -99,14 +100,14 @@ class RayCluster:
 class RayTrial:
     """The runner's handle on one Ray-run trial, with the interface ``supervise`` drives (as ``ChildProcess``)."""
 
-    def __init__(self, ray: Any, spec: dict, scene: bool) -> None:
+    def __init__(self, ray: Any, spec: dict, scene: bool, task: Callable[..., int] = _trial_task) -> None:
         from ray.util.queue import Queue
 
         self._ray = ray
         self._out = Queue(actor_options={"num_cpus": 0})
         self._control = Queue(actor_options={"num_cpus": 0})
         # no retries inside Ray: a retry is a new attempt, requeued by the runner with its own event stream
-        remote = ray.remote(num_cpus=1, max_retries=0)(_trial_task)
+        remote = ray.remote(num_cpus=1, max_retries=0)(task)
         self._ref = remote.remote(spec, self._out, self._control, scene)
         self._done = False
 
@@ -125,12 +126,19 @@ class RayTrial:
     async def messages(self):
         from ray.util.queue import Empty
 
+        ended = False
         while not self._done:
             try:
-                kind, payload = await asyncio.to_thread(self._out.get, True, POLL_S)
+                if ended:
+                    kind, payload = await asyncio.to_thread(self._out.get_nowait)
+                else:
+                    kind, payload = await asyncio.to_thread(self._out.get, True, POLL_S)
             except Empty:
-                if not self.alive():  # ended without its "done": the worker or node died
+                if ended:  # drained without its "done": the worker or node died
                     return
+                # The task may have sent its last messages and ended while this poll waited: each put returns once
+                # the queue holds it, so whatever it sent is there to drain before its end is judged.
+                ended = not self.alive()
                 continue
             if kind == "done":
                 self._done = True

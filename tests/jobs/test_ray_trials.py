@@ -1,15 +1,19 @@
 """The service's simulated trials as Ray tasks (``sgtm serve --ray local``): a batch runs on the cluster and its
 trials look like local ones (events streamed back to the service's database, frame files shipped back to its
-disk); a task whose Ray worker is killed mid-trial is requeued as a new attempt once, then interrupted."""
+disk); a task whose Ray worker is killed mid-trial is requeued as a new attempt once, then interrupted; a task
+that sends its last messages and ends while the runner's poll waits has every message read."""
 
 from __future__ import annotations
 
+import asyncio
 import subprocess
+import sys
 import time
 
 import httpx
 import pytest
 
+from server.jobs.ray_trial import RayTrial
 from server.testing.live_server import start, wait_for
 
 pytestmark = pytest.mark.slow
@@ -64,3 +68,39 @@ def test_a_batch_on_ray_and_a_lost_task(tmp_path) -> None:
         assert "interrupted" in t["error"] and t["attempt"] == 2, t
     finally:
         srv.stop()
+
+
+def _late_burst(spec: dict, out, control, scene: bool) -> int:
+    """A stand-in trial task: quiet past the runner's first poll, then its events, its "done", and its end."""
+    time.sleep(1.0)
+    for seq in range(3):
+        out.put(("event", {"seq": seq}))
+    out.put(("done", None))
+    return 0
+
+
+class _EndsDuringThePoll(RayTrial):
+    """Asked whether the task is alive, answers only once it has ended: as when the task sends its last messages
+    and ends between a poll that timed out and that question (seen on a loaded host as a trial "exited with code
+    0 before finishing")."""
+
+    def alive(self) -> bool:
+        self._ray.wait([self._ref], timeout=60)
+        return False
+
+
+def test_messages_sent_just_before_the_task_ends_are_all_read() -> None:
+    from server.jobs import ray_batch
+
+    ray = ray_batch.connect("local", 1)
+    try:
+        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import the tests
+        trial = _EndsDuringThePoll(ray, {}, False, task=_late_burst)
+
+        async def read() -> list:
+            return [m async for m in trial.messages()]
+
+        assert asyncio.run(read()) == [("event", {"seq": s}) for s in range(3)]
+        assert asyncio.run(trial.join()) == 0
+    finally:
+        ray.shutdown()

@@ -96,19 +96,17 @@ def test_tracing_into_a_knot_stops_with_knot_within_a_segment_of_it(monkeypatch)
 
 
 @pytest.mark.slow
-def test_dual_cage_separation_unties_an_isolated_loose_overhand_in_most_seeded_trials():
+def test_dual_cage_separation_unties_an_isolated_loose_overhand():
     """A loose overhand near an end, oracle pull points. Measured: seeds 0-3 all untie (7 of 8 over seeds 0-7;
-    seed 7 stopped at the 3 N force limit with the knot still in); the suite runs two of them, and
+    seed 7 stopped at the 3 N force limit with the knot still in). The suite runs seed 1 here; seed 0, the same
+    separation from the oracle's points, is run by ``tests/bench/test_pullpoints.py``, and
     ``sgtm bench pullpoints --seeds 8`` measures more."""
-    untied = 0
-    for seed in range(2):
-        state = tiers.generate(1, seed, knot="overhand", tightness="loose", position="side")
-        b = Bench(state.world)
-        try:
-            scene, percept, _ = b.scene()
-            assert percept.knots
-            b.run(scene, prim.DualCageParams(percept.knots[0]))
-            untied += topology.analyze(state.world.cable_points()).untangled
-        finally:
-            b.close()
-    assert untied == 2
+    state = tiers.generate(1, 1, knot="overhand", tightness="loose", position="side")
+    b = Bench(state.world)
+    try:
+        scene, percept, _ = b.scene()
+        assert percept.knots
+        b.run(scene, prim.DualCageParams(percept.knots[0]))
+        assert topology.analyze(state.world.cable_points()).untangled
+    finally:
+        b.close()

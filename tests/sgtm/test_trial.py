@@ -30,9 +30,9 @@ def test_cancel_stops_at_the_next_safe_point_and_keeps_the_events():
 
 @pytest.mark.slow
 def test_the_time_cap_ends_a_trial_on_the_trial_clock():
-    run = asyncio.run(run_sim_trial(TrialSpec(tier=1, seed=4, perception="oracle", time_cap_s=20.0)))
+    run = asyncio.run(run_sim_trial(TrialSpec(tier=1, seed=4, perception="oracle", time_cap_s=10.0)))
     assert run.result.reason == "time_cap"
     # The cap is checked before every action and tracing segment: the clock overshoots by one primitive at most.
-    assert 20.0 <= run.result.duration_s < 60.0
+    assert 10.0 <= run.result.duration_s < 50.0
     ts = [e.t for e in run.events]
     assert ts == sorted(ts)

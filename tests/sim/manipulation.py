@@ -19,18 +19,25 @@ def lift(world: World, height: float, speed: float = 0.3) -> None:
     world.move({a: np.array([*world.gripper_pose(a)[:2], height]) for a in Arm}, speed)
 
 
-def pull_ends_apart(world: World, separation: float, height: float = 0.4, speed: float = 0.2) -> list[float]:
-    """Pinch both ends, lift them and pull them ``separation`` apart along y; returns lengths seen on the way."""
+def pull_ends_apart(
+    world: World, separation: float, height: float = 0.4, speed: float = 0.2, slow: tuple[float, float] | None = None
+) -> list[float]:
+    """Pinch both ends, lift them and pull them ``separation`` apart along y; returns lengths seen on the way.
+
+    ``slow`` = (last metres, speed): the last part of the pull, where the knot tightens, runs at its own speed."""
     world.grasp(Arm.LEFT, Grip.PINCH, s=0.0)
     world.grasp(Arm.RIGHT, Grip.PINCH, s=1.0)
     lift(world, height)
     x = 0.45
     lengths = [length(world)]
-    start = {a: world.gripper_pose(a)[:3] for a in Arm}
-    goal = {Arm.LEFT: np.array([x, separation / 2, height]), Arm.RIGHT: np.array([x, -separation / 2, height])}
-    for k in range(1, 9):
-        world.move({a: start[a] + (goal[a] - start[a]) * k / 8 for a in Arm}, speed)
-        lengths.append(length(world))
+    legs = [(separation - slow[0], speed), (separation, slow[1])] if slow else [(separation, speed)]
+    for sep, v in legs:
+        start = {a: world.gripper_pose(a)[:3] for a in Arm}
+        goal = {Arm.LEFT: np.array([x, sep / 2, height]), Arm.RIGHT: np.array([x, -sep / 2, height])}
+        steps = 8 // len(legs)
+        for k in range(1, steps + 1):
+            world.move({a: start[a] + (goal[a] - start[a]) * k / steps for a in Arm}, v)
+            lengths.append(length(world))
     return lengths
 
 

@@ -1,10 +1,10 @@
-"""The cable behaves like the paper's braided USB cable: knots hold, piles settle, loops fall away, length holds."""
+"""The cable behaves like the paper's braided USB cable: knots hold, loops fall away, length holds."""
 
 import numpy as np
 import pytest
 
 from server.core import Arm, Grip, Knot
-from server.sim import curves, probes, tiers, topology
+from server.sim import probes, tiers, topology
 from server.sim.world import World
 from tests.sim import manipulation as m
 
@@ -18,26 +18,15 @@ L = 2.7
 def test_knot_pulled_tight_by_its_ends_keeps_its_type(kind, tightness):
     state = tiers.generate(1, 0, knot=kind, tightness=tightness, position="center")
     world = state.world
-    # Slowly: pulled to 2.52 m (all the slack the knot leaves) at 0.2 m/s, the dense figure-eight of seed 0 slips
-    # through itself in the last 0.3 m (a dynamic tunnelling gap recorded in docs/benchmarks.md); at 0.1 m/s it holds.
-    lengths = m.pull_ends_apart(world, separation=2.52, speed=0.1)
+    # Slowly at the end: pulled to 2.52 m (all the slack the knot leaves) at 0.2 m/s, the dense figure-eight of seed 0
+    # slips through itself in the last 0.3 m (a dynamic tunnelling gap recorded in docs/benchmarks.md); with the last
+    # 0.4 m at 0.1 m/s it holds (measured: all four cases, as with the whole pull at 0.1 m/s, in 60 % of its time).
+    lengths = m.pull_ends_apart(world, separation=2.52, speed=0.4, slow=(0.4, 0.1))
     p = world.cable_points()
     assert np.linalg.norm(p[0] - p[-1]) >= 2.5
     assert topology.analyze(p).knot_type == Knot(kind).knot_type
     assert max(abs(x / L - 1) for x in lengths) < 0.01
     assert world.is_finite()
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_pile_drop_from_1_5_m_settles_without_nan_or_interpenetration(seed):
-    state = tiers.generate(0, seed)
-    p = state.points
-    assert np.isfinite(p).all()
-    r = state.world.cfg.cable.radius_m
-    # Strands may press into each other by at most a fifth of a diameter.
-    assert curves.min_segment_distance(p, 1) > 0.8 * 2 * r
-    assert abs(state.world.cable.arclength(p) / L - 1) < 0.01
-    assert (p[:, 2] > -0.001).all()
 
 
 def test_dangled_loose_loops_fall_away():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from server.core import Knot, Position, Separation, Tightness, sample_spec
-from server.sim import tiers
+from server.sim import curves, tiers
 from server.sim.world import WorldConfig
 
 SEEDS = (0, 1)
@@ -30,10 +30,15 @@ def check(state: tiers.StartState, expected: list[str]) -> None:
 
 
 @pytest.mark.parametrize("seed", (0, 1, 2))
-def test_tier0_is_an_unknotted_pile(seed):
+def test_tier0_is_an_unknotted_pile_dropped_from_1_5_m_without_nan_or_interpenetration(seed):
     state = tiers.generate(0, seed)
     check(state, [])
     assert state.topology.untangled
+    p = state.points
+    assert np.isfinite(p).all()
+    # Strands may press into each other by at most a fifth of a diameter.
+    assert curves.min_segment_distance(p, 1) > 0.8 * 2 * state.world.cfg.cable.radius_m
+    assert abs(state.world.cable.arclength(p) / 2.7 - 1) < 0.01
 
 
 @pytest.mark.slow

@@ -94,6 +94,19 @@ def usable(samples: Iterable[Sample], role: Role) -> list[Sample]:
     return samples
 
 
+def trainable(samples: Iterable[Sample], role: Role) -> list[Sample]:
+    """The usable samples in image-id order (epochs index them, and the dataset hash ignores order); a
+    ``DatasetError`` naming the problem when they cannot train ``role``."""
+    out = sorted(usable(samples, role), key=lambda s: s.image_id)
+    if not out:
+        what = "images with labelled pull points" if role is Role.PULLPOINTS else "labelled images"
+        raise DatasetError(f"no {what} to train {role.value} on")
+    sizes = {s.size for s in out}
+    if len(sizes) > 1 and role is not Role.PULLPOINTS:
+        raise DatasetError(f"the images differ in size ({', '.join(f'{w}x{h}' for w, h in sorted(sizes))})")
+    return out
+
+
 def dataset_hash(samples: Iterable[Sample]) -> str:
     """The dataset's version: sha256 over each image's id, pixels and annotation, in id order."""
     h = hashlib.sha256()

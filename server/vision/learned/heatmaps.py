@@ -1,14 +1,19 @@
 """Heatmap targets, their losses and their decoding. A network sees an image through an affine ``View`` of the
 frame; an output cell ``u`` covers network-input pixels ``[u * stride, (u + 1) * stride)``. Pixel centres are
-integer coordinates throughout, as in OpenCV and in the labelling document."""
+integer coordinates throughout, as in OpenCV and in the labelling document.
+
+The targets are NumPy; only the losses and the decoding import torch, when they run, so loading and checking a
+dataset (``sgtm train``'s argument errors) does not pay for importing it."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
-from torch.nn import functional
+
+if TYPE_CHECKING:
+    import torch
 
 
 @dataclass(frozen=True)
@@ -98,6 +103,8 @@ def encode(
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, alpha: float = 2.0, beta: float = 4.0) -> torch.Tensor:
     """CenterNet's penalty-reduced focal loss, normalised by the number of objects (at least one)."""
+    import torch
+
     p = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
     pos = target.eq(1).float()
     neg = 1.0 - pos
@@ -109,6 +116,8 @@ def focal_loss(logits: torch.Tensor, target: torch.Tensor, alpha: float = 2.0, b
 
 def masked_l1(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """L1 over the cells in ``mask`` (B x h x w), averaged over them."""
+    from torch.nn import functional
+
     m = mask.unsqueeze(1).expand_as(pred)
     n = mask.sum().clamp(min=1.0)
     return (functional.l1_loss(pred * m, target * m, reduction="sum")) / (n * pred.shape[1])
@@ -130,6 +139,9 @@ def peaks(
     size: torch.Tensor | None = None,
 ) -> list[Peak]:
     """Local maxima (3 x 3) of one image's heatmaps (K x h x w) above ``threshold``, best ``k`` first."""
+    import torch
+    from torch.nn import functional
+
     prob = torch.sigmoid(heat_logits)
     keep = prob == functional.max_pool2d(prob.unsqueeze(0), 3, stride=1, padding=1)[0]
     prob = prob * keep

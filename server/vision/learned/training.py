@@ -103,14 +103,7 @@ class Trainer:
         self.decode = decode or DecodeConfig()
         self.meta = dict(meta or {})
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        # in id order: the units of an epoch index the training split, and the dataset hash ignores order
-        samples = sorted(data.usable(samples, net.role), key=lambda s: s.image_id)
-        if not samples:
-            what = "images with labelled pull points" if net.role is Role.PULLPOINTS else "labelled images"
-            raise DatasetError(f"no {what} to train {net.role.value} on")
-        sizes = {s.size for s in samples}
-        if len(sizes) > 1 and net.role is not Role.PULLPOINTS:
-            raise DatasetError(f"the images differ in size ({', '.join(f'{w}x{h}' for w, h in sorted(sizes))})")
+        samples = data.trainable(samples, net.role)
         self.dataset_hash = data.dataset_hash(samples)
         self.train_set, self.val_set = data.split(samples, train.val_fraction, train.seed)
         self.units = self._units(self.train_set)
