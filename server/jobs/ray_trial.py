@@ -11,7 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import threading
-from collections.abc import Callable
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
 
@@ -98,9 +98,12 @@ class RayCluster:
 
 
 class RayTrial:
-    """The runner's handle on one Ray-run trial, with the interface ``supervise`` drives (as ``ChildProcess``)."""
+    """The runner's handle on one Ray-run trial, with the interface ``supervise`` drives (as ``ChildProcess``).
+    ``task`` is what runs on the cluster: the trial, or a stand-in in tests."""
 
-    def __init__(self, ray: Any, spec: dict, scene: bool, task: Callable[..., int] = _trial_task) -> None:
+    def __init__(
+        self, ray: Any, spec: dict, scene: bool, task: Callable[[dict, Any, Any, bool], int] = _trial_task
+    ) -> None:
         from ray.util.queue import Queue
 
         self._ray = ray
@@ -123,7 +126,10 @@ class RayTrial:
         with contextlib.suppress(Exception):
             self._ray.cancel(self._ref, force=True)
 
-    async def messages(self):
+    async def messages(self) -> AsyncIterator[tuple[str, Any]]:
+        """What the task sends, in order, until its "done"; ends early if the task ended without one (it raised, was
+        cancelled, or its worker died: ``join`` says which). A queue lost with its node raises ``TaskLost``."""
+        from ray.exceptions import RayActorError
         from ray.util.queue import Empty
 
         ended = False
@@ -134,12 +140,14 @@ class RayTrial:
                 else:
                     kind, payload = await asyncio.to_thread(self._out.get, True, POLL_S)
             except Empty:
-                if ended:  # drained without its "done": the worker or node died
+                if ended:  # drained without its "done"
                     return
                 # The task may have sent its last messages and ended while this poll waited: each put returns once
                 # the queue holds it, so whatever it sent is there to drain before its end is judged.
                 ended = not self.alive()
                 continue
+            except RayActorError as e:
+                raise TaskLost(f"the trial's message queue died: {type(e).__name__}") from None
             if kind == "done":
                 self._done = True
                 return

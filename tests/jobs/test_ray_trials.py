@@ -13,7 +13,7 @@ import time
 import httpx
 import pytest
 
-from server.jobs.ray_trial import RayTrial
+from server.jobs.ray_trial import RayTrial, TaskLost
 from server.testing.live_server import start, wait_for
 
 pytestmark = pytest.mark.slow
@@ -71,8 +71,9 @@ def test_a_batch_on_ray_and_a_lost_task(tmp_path) -> None:
 
 
 def _late_burst(spec: dict, out, control, scene: bool) -> int:
-    """A stand-in trial task: quiet past the runner's first poll, then its events, its "done", and its end."""
-    time.sleep(1.0)
+    """A stand-in trial task: quiet until told (so the runner's first poll comes back empty), then its events,
+    its "done", and its end."""
+    control.get(block=True)
     for seq in range(3):
         out.put(("event", {"seq": seq}))
     out.put(("done", None))
@@ -85,6 +86,7 @@ class _EndsDuringThePoll(RayTrial):
     0 before finishing")."""
 
     def alive(self) -> bool:
+        self._control.put("go")
         self._ray.wait([self._ref], timeout=60)
         return False
 
@@ -102,5 +104,24 @@ def test_messages_sent_just_before_the_task_ends_are_all_read() -> None:
 
         assert asyncio.run(read()) == [("event", {"seq": s}) for s in range(3)]
         assert asyncio.run(trial.join()) == 0
+    finally:
+        ray.shutdown()
+
+
+def test_a_message_queue_lost_with_its_node_is_a_lost_task() -> None:
+    from server.jobs import ray_batch
+
+    ray = ray_batch.connect("local", 1)
+    try:
+        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+        trial = RayTrial(ray, {}, False, task=_late_burst)  # stays quiet: nothing tells it to go
+        ray.kill(trial._out.actor)
+
+        async def read() -> list:
+            return [m async for m in trial.messages()]
+
+        with pytest.raises(TaskLost, match="message queue died"):
+            asyncio.run(read())
+        trial.kill()
     finally:
         ray.shutdown()
