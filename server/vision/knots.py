@@ -3,7 +3,8 @@
 A crossing shows in the skeleton as one or two junction pixels; it is kept if the depth around it spans two
 strand levels (one strand over the other). Crossings close together form a knot; the knot's box covers
 the skeleton branches that run between its crossings (its loops), so it matches the extent of the knot, and its
-class follows the crossing count: 3 for an overhand knot, 4 or more for a figure-eight. Pull points are two
+class follows the crossing count: 3 for an overhand knot, 4 or more for a figure-eight. A cluster that more than
+two branches leave is slack crossing itself, not a knot (a knot is one strand in and out). Pull points are two
 branch pixels clear of the crossings, as far apart as possible: pulling them apart opens the knot's loops.
 """
 
@@ -35,6 +36,10 @@ class KnotConfig:
     plug_clear_px: int = 14  # stacked blobs this close to a skeleton end are the plug there
     link_px: float = 70.0  # crossings closer than this (about 7.5 cm on the table) belong to one knot
     min_crossings: int = 3  # an overhand knot has three
+    # A knot in one cable is one strand going in and coming out: at most two skeleton branches leave its
+    # crossings. Slack lying across itself is several strands passing through, so more leave (measured on 36
+    # held-out start states: 18 of the 19 true knots found show 2, 27 of the 31 false ones 3-9).
+    max_exits: int = 2
     figure8_crossings: int = 4
     clear_px: float = 12.0  # pull points stay this far from any crossing
     box_pad_px: float = 4.0
@@ -148,6 +153,9 @@ def detect(frame: Frame, mask: np.ndarray, skel: np.ndarray, cfg: KnotConfig = K
         if len(group) < cfg.min_crossings:
             continue
         members = set(group.tolist())
+        exits = sum(1 for b, ks in touches.items() if ks & members and (b in tail or not ks <= members))
+        if exits > cfg.max_exits:
+            continue
         branches = [b for b, ks in touches.items() if ks <= members and b not in tail]
         pix = [centres[group]]
         for b in branches:

@@ -7,7 +7,9 @@ from server.bench.perception import to_frame
 from server.sim import labels, tiers
 from server.sim.render import PixelKind
 from server.vision.backends import make
+from server.vision.backends.base import PerceptionConfig
 from server.vision.capture_folder import truth_from_labels
+from server.vision.knots import KnotConfig
 from server.vision.scoring import iou, match_endpoints
 from server.vision.segmentation import segment
 from tests.sim import manipulation as m
@@ -53,6 +55,16 @@ def test_finds_the_knot_of_a_tier1_scene_with_pull_points_inside(renderer):
         assert best.box[0] <= u <= best.box[2] and best.box[1] <= v <= best.box[3]
         assert mask[int(v), int(u)]  # on the cable
     assert set(found.timing_ms) >= {"segment", "skeleton", "endpoints", "knots", "total"}
+
+
+def test_slack_crossing_itself_in_a_tier0_pile_is_not_a_knot(renderer):
+    """Seed 27's pile has crossing clusters the detector called knots before it counted the branches leaving them
+    (9 crossings with 9 branches leaving, 3 with 5); a knot is one strand in and out."""
+    state = tiers.generate(0, 27)
+    frame = to_frame(renderer.render_world(state.world))
+    assert make("classical").perceive(frame).knots == []
+    uncounted = make("classical", cfg=PerceptionConfig(knots=KnotConfig(max_exits=99)))
+    assert len(uncounted.perceive(frame).knots) >= 1  # the clusters are there: the branch count rejects them
 
 
 def test_an_end_under_a_gripper_is_not_an_endpoint(renderer):
