@@ -97,9 +97,13 @@ class PhysicalTracingConfig:
     regrasp_m: float = 0.2  # ours: and re-grasps this far behind it
     regrasp_swing_m: float = 0.15  # ours: the held stretch is laid down swung this far sideways
     regrasp_settle_s: float = 1.0  # ours: let the laid stretch come to rest before the frame is taken
-    regrasp_corridor_m: float = 0.015  # ours: on the laid stretch, within this of the line between the jaws
     regrasp_forward_m: tuple[float, ...] = (0.0, 0.1, 0.2)  # ours: laid down this far forward, if the spot
     # straight down is out of reach
+    regrasp_corridor_m: float = 0.015  # ours: a straight laid stretch lies within this of the line between the jaws
+    regrasp_seed_m: float = 0.06  # ours: the gripper above the released jaws hides the cable this far round them
+    regrasp_seed_tries: int = 3  # ours: strands seen round them tried as the laid stretch
+    regrasp_jaws_m: float = 0.04  # ours: the laid stretch reaches the sliding arm's jaws within this of them
+    regrasp_bowed_window_m: float = 0.08  # ours: along a bowed stretch, this close to regrasp_m of cable
     regrasp_min_along_m: float = 0.1  # ours: the re-grasp is this far from the sliding arm's jaws at least
     regrasp_end_clear_m: float = 0.05  # ours: and this far short of the pulling arm's
     regrasp_on_table_radii: float = 3.0  # ours: cable higher than this many radii lies on another strand

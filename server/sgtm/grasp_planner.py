@@ -6,6 +6,7 @@ Works on the frame's organized point cloud and cable mask only, so it is the sam
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -75,6 +76,38 @@ def strand_pixels(
     cv2.floodFill(depth, block, (u0 - c0, v0 - r0), 0, max_step_m, max_step_m, flags)
     vs, us = np.nonzero(block[1:-1, 1:-1] == 2)
     return np.column_stack([vs + r0, us + c0])
+
+
+def strand_arclength(frame: Frame, strand: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
+    """Metres of cable from the strand pixel nearest ``seed`` (u, v) to each pixel (v, u) of ``strand``: shortest
+    8-connected paths through the strand, each step measured between the pixels' points in the table plane, so a
+    stretch that lies curved is measured along its curve. Pixels not connected to the seed get ``inf``."""
+    n = len(strand)
+    dist = np.full(n, np.inf)
+    if n == 0:
+        return dist
+    v0, u0 = strand.min(axis=0)
+    index = np.full(tuple(strand.max(axis=0) - (v0, u0) + 3), -1, dtype=np.int64)
+    index[strand[:, 0] - v0 + 1, strand[:, 1] - u0 + 1] = np.arange(n)
+    xy = frame.points[strand[:, 0], strand[:, 1], :2].astype(np.float64)
+    start = int(np.argmin(np.hypot(strand[:, 1] - seed[0], strand[:, 0] - seed[1])))
+    dist[start] = 0.0
+    heap = [(0.0, start)]
+    steps = [(dv, du) for dv in (-1, 0, 1) for du in (-1, 0, 1) if dv or du]
+    while heap:
+        d, i = heapq.heappop(heap)
+        if d > dist[i]:
+            continue
+        r, c = strand[i, 0] - v0 + 1, strand[i, 1] - u0 + 1
+        for dv, du in steps:
+            j = int(index[r + dv, c + du])
+            if j < 0:
+                continue
+            nd = d + math.hypot(xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1])
+            if nd < dist[j]:
+                dist[j] = nd
+                heapq.heappush(heap, (nd, j))
+    return dist
 
 
 def grasp_candidates(

@@ -14,10 +14,19 @@ import numpy as np
 from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.events import StopChecked
-from server.sgtm.grasp_planner import Grasp, NoGrasp, grasp_candidates, jaw_yaw, plan_grasp, strand_pixels
+from server.sgtm.grasp_planner import (
+    Grasp,
+    NoGrasp,
+    grasp_candidates,
+    jaw_yaw,
+    plan_grasp,
+    strand_arclength,
+    strand_pixels,
+)
 from server.sgtm.primitives.grasping import (
     above,
     grasp,
+    grasp_poses,
     metres_per_px,
     other_arm,
     path_ok,
@@ -138,9 +147,15 @@ class TracePlan:
     traced_m: float
 
 
-def _reachable_as(ctx: TrialContext, arm: Arm, g: Grasp) -> Grasp | None:
-    """The grasp, or the same grasp with the wrist turned round, if the arm can make it."""
-    return next((v for v in (g, g.turned()) if reaches(ctx, arm, v)), None)
+def _reachable_as(ctx: TrialContext, arm: Arm, g: Grasp, start: Pose | None = None) -> Grasp | None:
+    """The grasp, or the same grasp with the wrist turned round, if the arm can make it (and, given its pose now,
+    go straight from there to above it)."""
+    for v in (g, g.turned()):
+        if reaches(ctx, arm, v) and (
+            start is None or ctx.robot.can_reach(arm, grasp_poses(ctx, v)[0], path_from=start)
+        ):
+            return v
+    return None
 
 
 def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePlan:
@@ -221,12 +236,19 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
 
 
 async def _regrasp_on_table(
-    ctx: TrialContext, slider: Arm, puller: Arm, s_home: np.ndarray, yaw: float, front: np.ndarray, max_behind: float
+    ctx: TrialContext,
+    slider: Arm,
+    puller: Arm,
+    s_home: np.ndarray,
+    yaw: float,
+    front: np.ndarray,
+    max_behind: float,
+    held_m: float,
 ) -> tuple[float, float] | None:
-    """Bring the pulling arm back toward the sliding arm: lay the held stretch on the table, re-grasp it
-    ``regrasp_m`` behind the sliding arm (planned on a fresh frame, on the straight stretch between the arms),
-    and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm and the
-    slack that leaves in the held stretch, or None if no re-grasp could be made."""
+    """Bring the pulling arm back toward the sliding arm: lay the held stretch (``held_m`` of cable) on the
+    table, re-grasp it ``regrasp_m`` of cable behind the sliding arm (planned on a fresh frame, along the laid
+    stretch), and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm
+    and the slack that leaves in the held stretch, or None if no re-grasp could be made."""
     c = ctx.cfg.tracing
     robot = ctx.robot
     st = await robot.state()
@@ -257,13 +279,15 @@ async def _regrasp_on_table(
     frame, _ = await ctx.observe("regrasp")
     s_pos = np.asarray(s_low.position)
     p_pos = np.asarray(p_low.position)
-    g, _ = await ctx.compute(lambda: _regrasp_target(ctx, frame, puller, s_pos, p_pos), kind="planning")
-    if g is None:
+    target, _ = await ctx.compute(
+        lambda: _regrasp_target(ctx, frame, puller, s_pos, p_pos, held_m, start=up), kind="planning"
+    )
+    if target is None:
         return None
+    g, held = target
     if not await grasp(ctx, puller, g, Grip.PINCH):
         return None
     # Never further back than the pulling arm's room (the held stretch then starts a little slack).
-    held = float(np.dot(s_pos[:2] - g.point[:2], front[:2]))
     behind = min(held, max_behind - c.segment_m)
     await robot.move(
         {
@@ -276,64 +300,118 @@ async def _regrasp_on_table(
     return behind, max(held - behind, 0.0)
 
 
-def _regrasp_target(ctx: TrialContext, frame: Frame, puller: Arm, s_pos: np.ndarray, p_pos: np.ndarray) -> Grasp | None:
-    """The re-grasp on the stretch just laid down: it runs straight from under the pulling arm's jaws to the
-    sliding arm's, so take cable in that corridor, lying on the table (not on another strand), connected to the
-    cable under the pulling arm, nearest ``regrasp_m`` from the sliding arm, that the pulling arm reaches."""
+def _laid_stretch(
+    ctx: TrialContext, frame: Frame, valid: np.ndarray, p_pos: np.ndarray, s_pos: np.ndarray, radius_px: int
+) -> tuple[tuple[int, int], np.ndarray]:
+    """The seed pixel and the strand (pixels v, u) of the stretch laid down from the pulling arm's jaws: the
+    gripper above them hides the cable under them, so the strands seen around them are the stretch and the traced
+    cable behind it; the stretch is the one that runs nearest the sliding arm's jaws."""
+    c = ctx.cfg.tracing
+    vs, us = np.nonzero(valid)
+    (pu, pv), _ = frame.camera.project(p_pos)
+    d = np.hypot(us - pu, vs - pv)
+    near = np.flatnonzero(d < max(c.regrasp_seed_m / metres_per_px(frame), float(d.min()) + 1.0))
+    taken = np.zeros(valid.shape, bool)
+    best: tuple[float, tuple[int, int], np.ndarray] | None = None
+    tries = 0
+    for k in near[np.argsort(d[near])]:
+        if taken[vs[k], us[k]]:
+            continue
+        seed = (int(us[k]), int(vs[k]))
+        strand = strand_pixels(frame, valid, seed, radius_px, ctx.cfg.grasp.strand_step_m)
+        taken[strand[:, 0], strand[:, 1]] = True
+        taken[vs[k], us[k]] = True
+        if len(strand):
+            reach = float(np.linalg.norm(frame.points[strand[:, 0], strand[:, 1], :2] - s_pos[:2], axis=1).min())
+            if best is None or reach < best[0]:
+                best = (reach, seed, strand)
+        tries += 1
+        if tries >= c.regrasp_seed_tries:
+            break
+    if best is None:
+        return (int(us[0]), int(vs[0])), np.zeros((0, 2), dtype=np.int64)
+    return best[1], best[2]
+
+
+def _regrasp_target(
+    ctx: TrialContext,
+    frame: Frame,
+    puller: Arm,
+    s_pos: np.ndarray,
+    p_pos: np.ndarray,
+    held_m: float,
+    start: Pose | None = None,
+) -> tuple[Grasp, float] | None:
+    """The re-grasp on the stretch just laid down, and the cable it leaves between it and the sliding arm's jaws.
+
+    The stretch is the cable connected (by depth continuity) to the cable under the pulling arm's jaws, lying on
+    the table (not on another strand). Where it runs straight from jaws to jaws, take cable in that corridor
+    nearest ``regrasp_m`` from the sliding arm. A laid stretch often bows sideways instead: then follow it along
+    its own curve from the pulling arm's jaws and take the point that leaves ``regrasp_m`` of cable to the sliding
+    arm's, within ``regrasp_bowed_window_m`` of that. Either way at least ``regrasp_min_along_m`` from the sliding
+    jaws, ``regrasp_end_clear_m`` from the pulling arm's, within the pulling arm's room less a segment, and that
+    the pulling arm reaches from ``start``."""
     c = ctx.cfg.tracing
     gc = ctx.cfg.grasp
     mask = ctx.perception.mask(frame)
     valid = mask & (frame.depth > 0)
-    pts = frame.points[valid].astype(np.float64)
-    vs, us = np.nonzero(valid)
-    if not len(us):
+    if not valid.any():
         return None
-    axis = (p_pos[:2] - s_pos[:2]) / max(float(np.linalg.norm(p_pos[:2] - s_pos[:2])), 1e-9)
+    span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
+    seed, strand = _laid_stretch(
+        ctx, frame, valid, p_pos, s_pos, int(max(span, held_m) / metres_per_px(frame)) + c.regrasp_strand_pad_px
+    )
+    pts = frame.points[strand[:, 0], strand[:, 1]].astype(np.float64)
+    d_slider = np.linalg.norm(pts[:, :2] - s_pos[:2], axis=1)
+    between = (
+        (d_slider > c.regrasp_min_along_m)
+        & (d_slider < span - c.regrasp_end_clear_m)
+        & (pts[:, 2] < c.regrasp_on_table_radii * ctx.cable_radius_m)
+    )
+    # Straight: on the line between the jaws.
+    axis = (p_pos[:2] - s_pos[:2]) / max(span, 1e-9)
     rel = pts[:, :2] - s_pos[:2]
     along = rel @ axis
     off = np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0])
-    span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
-    ok = (
-        (off < c.regrasp_corridor_m)
-        & (along > c.regrasp_min_along_m)
-        & (along < span - c.regrasp_end_clear_m)
-        & (pts[:, 2] < c.regrasp_on_table_radii * ctx.cable_radius_m)
+    # A re-grasp further back than the pulling arm's room less a segment gains nothing: that is not the stretch.
+    gains = d_slider <= c.max_behind_m - c.segment_m
+    straight = np.flatnonzero(between & gains & (off < c.regrasp_corridor_m) & (along > c.regrasp_min_along_m))
+    straight = straight[np.argsort(np.abs(along[straight] - c.regrasp_m))]
+    # Bowed: along the stretch, measured the same way to where it reaches the sliding jaws (the first cable there
+    # from the pulling arm's side; the untraced cable beyond them is further along), else what the pulls held.
+    from_puller = strand_arclength(frame, strand, seed)
+    at_jaws = np.flatnonzero((d_slider < c.regrasp_jaws_m) & np.isfinite(from_puller))
+    if len(at_jaws):
+        end = at_jaws[np.argmin(from_puller[at_jaws])]
+        length = float(from_puller[end] + d_slider[end])
+    else:
+        length = max(held_m, span)
+    to_slider = length - from_puller
+    bowed = np.flatnonzero(
+        between & (from_puller > c.regrasp_end_clear_m) & (np.abs(to_slider - c.regrasp_m) < c.regrasp_bowed_window_m)
     )
-    # Prefer pixels connected (by depth continuity) to the cable under the pulling arm's jaws: that is the stretch.
-    (pu, pv), _ = frame.camera.project(p_pos)
-    k0 = int(np.argmin(np.hypot(us - pu, vs - pv)))
-    strand = strand_pixels(
-        frame,
-        valid,
-        (int(us[k0]), int(vs[k0])),
-        int(span / metres_per_px(frame)) + c.regrasp_strand_pad_px,
-        gc.strand_step_m,
-    )
-    on = np.zeros(valid.shape, bool)
-    on[strand[:, 0], strand[:, 1]] = True
-    connected = ok & on[vs, us]
-    if connected.any():
-        ok = connected
-    order = np.flatnonzero(ok)[np.argsort(np.abs(along[ok] - c.regrasp_m))]
-    tried = 0
-    for j in order:
-        try:
-            g = plan_grasp(
-                frame,
-                mask,
-                (float(us[j]), float(vs[j])),
-                gc,
-                avoid=(s_pos,),
-                cable_radius_m=ctx.cable_radius_m,
-                max_px=c.regrasp_max_px,
-            )
-        except NoGrasp:
-            continue
-        if (v := _reachable_as(ctx, puller, g)) is not None:
-            return v
-        tried += 1
-        if tried >= gc.max_reach_checks:
-            break
+    bowed = bowed[np.argsort(np.abs(to_slider[bowed] - c.regrasp_m))]
+    for order, left in ((straight, d_slider), (bowed, to_slider)):
+        tried = 0
+        for j in order:
+            try:
+                g = plan_grasp(
+                    frame,
+                    mask,
+                    (float(strand[j, 1]), float(strand[j, 0])),
+                    gc,
+                    avoid=(s_pos,),
+                    cable_radius_m=ctx.cable_radius_m,
+                    max_px=c.regrasp_max_px,
+                )
+            except NoGrasp:
+                continue
+            if (v := _reachable_as(ctx, puller, g, start)) is not None:
+                at = int(np.argmin(np.hypot(strand[:, 1] - g.px[0], strand[:, 0] - g.px[1])))
+                return v, float(left[at])
+            tried += 1
+            if tried >= gc.max_reach_checks:
+                break
     return None
 
 
@@ -400,7 +478,9 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         await ctx.check_time()
         puller_room = behind + c.segment_m <= max_behind + eps
         if jams or not (puller_room or advanced + c.segment_m <= tp.ahead + eps):
-            again = await _regrasp_on_table(ctx, slider, puller, s_home, yaw, front, max_behind)
+            again = await _regrasp_on_table(
+                ctx, slider, puller, s_home, yaw, front, max_behind, behind + advanced + slack
+            )
             if again is None:
                 await release_all(ctx)
                 return PrimitiveOutcome(

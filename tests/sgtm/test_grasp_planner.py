@@ -1,0 +1,97 @@
+"""The analytic grasp planner and the table re-grasp of physical tracing, on real rendered frames of a cable
+laid along a known curve (measured along the curve, not across it)."""
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from server.core import Arm
+from server.sgtm.grasp_planner import strand_arclength, strand_pixels
+from server.sgtm.primitives import tracing
+from server.sgtm.primitives.grasping import metres_per_px
+from server.sim import curves
+from server.sim.cable import CableConfig, resample_polyline
+from server.sim.world import World, WorldConfig
+from tests.sgtm.scenes import Bench
+
+LENGTH_M = 1.2
+# A stretch laid down bows sideways: 0.55 m of cable on a half circle whose ends are only 0.35 m apart.
+BOW_FROM_M, BOW_M, RADIUS_M = 0.3, 0.55, 0.55 / np.pi
+
+
+def _bowed_cable(world: World) -> tuple[np.ndarray, Callable[[float], np.ndarray]]:
+    """A straight lead, a half circle bulging toward the robot's right, a straight tail; and a function from
+    arclength to the point on it."""
+    r = world.cfg.cable.radius_m
+    lead = np.column_stack([np.full(60, 0.25), np.linspace(0.45, 0.15, 60), np.full(60, r)])
+    centre = np.array([0.25 + RADIUS_M, 0.15])
+    th = np.linspace(np.pi, 2 * np.pi, 120)[1:]
+    bow = np.column_stack([centre[0] + RADIUS_M * np.cos(th), centre[1] + RADIUS_M * np.sin(th), np.full(len(th), r)])
+    end = bow[-1]
+    tail_m = LENGTH_M - BOW_FROM_M - BOW_M
+    tail = np.column_stack([np.full(39, end[0]), np.linspace(end[1], end[1] + tail_m, 40)[1:], np.full(39, r)])
+    poly = curves.concat(lead, bow, tail)
+
+    def at(s: float) -> np.ndarray:
+        seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        return np.array([np.interp(s, cum, poly[:, k]) for k in range(3)])
+
+    return resample_polyline(poly, world.cfg.cable.n_vertices), at
+
+
+@pytest.fixture(scope="module")
+def bowed():
+    world = World(WorldConfig(cable=CableConfig(length_m=LENGTH_M, n_vertices=91)))
+    points, at = _bowed_cable(world)
+    world.set_cable(points)
+    world.settle(0.5)
+    bench = Bench(world, perception="classical")
+    scene, _, _ = bench.scene()
+    yield bench, scene.frame, at
+    bench.close()
+
+
+def _px(frame, point: np.ndarray) -> tuple[int, int]:
+    (u, v), _ = frame.camera.project(point)
+    return round(float(u)), round(float(v))
+
+
+def test_strand_arclength_measures_along_a_curve_not_across_it(bowed):
+    bench, frame, at = bowed
+    valid = bench.ctx.perception.mask(frame) & (frame.depth > 0)
+    start = _px(frame, at(BOW_FROM_M))
+    strand = strand_pixels(frame, valid, start, int(0.6 / metres_per_px(frame)), 0.002)
+    along = strand_arclength(frame, strand, start)
+    for s in (0.2, 0.4, 0.55):
+        u, v = _px(frame, at(BOW_FROM_M + s))
+        k = int(np.argmin(np.hypot(strand[:, 1] - u, strand[:, 0] - v)))
+        chord = float(np.linalg.norm(at(BOW_FROM_M + s)[:2] - at(BOW_FROM_M)[:2]))
+        # Pixel paths run a few percent long; the chord across the bow is far shorter than the cable.
+        assert along[k] == pytest.approx(s, rel=0.08), (s, along[k], chord)
+
+
+def test_table_regrasp_follows_a_bowed_stretch_to_the_cable_it_leaves_the_slider(bowed):
+    """The held stretch laid down between the jaws bows far off the line between them (here 0.17 m, where a
+    15 mm corridor along that line found no cable): the re-grasp follows the stretch itself."""
+    bench, frame, at = bowed
+    p_pos, s_pos = at(BOW_FROM_M), at(BOW_FROM_M + BOW_M)
+    got = tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=BOW_M)
+    assert got is not None
+    g, left_to_slider = got
+    want = bench.ctx.cfg.tracing.regrasp_m
+    assert left_to_slider == pytest.approx(want, abs=0.04)
+    # On the bow, about that much cable short of the sliding jaws.
+    target = at(BOW_FROM_M + BOW_M - want)
+    assert float(np.linalg.norm(g.point[:2] - target[:2])) < 0.05
+    mid = at(BOW_FROM_M + BOW_M / 2)
+    line = (s_pos[:2] - p_pos[:2]) / np.linalg.norm(s_pos[:2] - p_pos[:2])
+    rel = mid[:2] - p_pos[:2]
+    assert abs(rel[0] * line[1] - rel[1] * line[0]) > 0.15
+
+
+def test_table_regrasp_refuses_a_stretch_too_short_to_gain_room(bowed):
+    bench, frame, at = bowed
+    p_pos, s_pos = at(BOW_FROM_M), at(BOW_FROM_M + 0.12)
+    assert tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=0.12) is None
