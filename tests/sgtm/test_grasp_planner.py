@@ -1,12 +1,13 @@
 """The analytic grasp planner and the table re-grasp of physical tracing, on real rendered frames of a cable
 laid along a known curve (measured along the curve, not across it)."""
 
+import asyncio
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 
-from server.core import Arm
+from server.core import Arm, Grip, Pose
 from server.sgtm.grasp_planner import strand_arclength, strand_pixels
 from server.sgtm.primitives import tracing
 from server.sgtm.primitives.grasping import metres_per_px
@@ -98,3 +99,30 @@ def test_table_regrasp_refuses_a_stretch_too_short_to_gain_room(bowed):
     assert tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=0.12) is None
     assert not tracing._can_rehang(bench.ctx.cfg.tracing, 0.12)
     assert tracing._can_rehang(bench.ctx.cfg.tracing, BOW_M)
+
+
+def test_table_regrasp_lays_down_only_where_the_released_jaws_can_lift():
+    """Tier 1 seed 0 faulted here: the left arm laid the stretch down at (0.408, 0.462) and, released, could not
+    lift 5 cm (a singularity low and far out to its side). The spot chosen is one the arm lays down at and
+    lifts from, on the simulated YuMi."""
+    bench = Bench(World(WorldConfig()), perception="oracle")
+    try:
+        robot, arm = bench.robot, Arm.LEFT
+        start = Pose.top_down(np.array([0.4084, 0.3118, 0.45]), -0.6)
+        first = Pose.top_down(np.array([0.4084, 0.4618, 0.01]), -0.6)  # the first spot tried: swung 0.15 m
+        assert robot.can_reach(arm, first, path_from=start)
+        assert not robot.can_reach(arm, first.with_position(np.array([0.4084, 0.4618, 0.06])), path_from=first)
+        spot = tracing._lay_down_spot(bench.ctx, arm, start, np.array([1.0, 0.0, 0.0]))
+        assert spot is not None
+        low, up = spot
+        assert np.linalg.norm(np.asarray(low.position)[:2] - np.asarray(first.position)[:2]) > 0.1
+
+        async def lay_down_and_lift() -> None:
+            await robot.move({arm: start})
+            await robot.move({arm: low})
+            await robot.set_grip(arm, Grip.OPEN)
+            await robot.move({arm: up})
+
+        asyncio.run(lay_down_and_lift())  # raises a RobotFault if any path is refused
+    finally:
+        bench.close()

@@ -236,6 +236,26 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
     raise NoGrasp("the arms cannot take up the cable for tracing there", unreachable=True)
 
 
+def _lay_down_spot(ctx: TrialContext, puller: Arm, start: Pose, front: np.ndarray) -> tuple[Pose, Pose] | None:
+    """Where the pulling arm lays the held stretch down (swung sideways, toward the middle of the workspace first,
+    else moved forward) and the pose it lifts to once released; both paths checked, since low and far out to the
+    side that lift can pass a singularity. None if no spot is reachable."""
+    c = ctx.cfg.tracing
+    side = np.array([-front[1], front[0], 0.0])
+    p_now = np.asarray(start.position)
+    middle_x = float(np.mean(c.station_x_m))
+    if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m - middle_x):
+        side = -side
+    for forward in c.regrasp_forward_m:
+        for swing in (c.regrasp_swing_m, -c.regrasp_swing_m, 0.0):
+            xy = p_now[:2] + swing * side[:2] + forward * front[:2]
+            low = start.with_position(np.array([*xy, c.table_z_m]))
+            up = low.with_position(above(low.position, ctx.cfg.grasp.approach_m))
+            if path_ok(ctx, puller, start, (low, up)):
+                return low, up
+    return None
+
+
 async def _regrasp_on_table(
     ctx: TrialContext,
     slider: Arm,
@@ -256,25 +276,13 @@ async def _regrasp_on_table(
     # Lay the sliding arm's end down first, then the held stretch swung sideways: the untraced cable that hangs
     # from the sliding arm (often leaning back under the held stretch) then lies apart from the stretch.
     s_low = st.poses[slider].with_position(np.array([*st.poses[slider].position[:2], c.table_z_m]))
-    side = np.array([-front[1], front[0], 0.0])
-    p_now = np.asarray(st.poses[puller].position)
-    middle_x = float(np.mean(c.station_x_m))
-    if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m - middle_x):
-        side = -side  # swing toward the middle of the workspace first, where both arms reach
-    options = [(sw, fw) for fw in c.regrasp_forward_m for sw in (c.regrasp_swing_m, -c.regrasp_swing_m, 0.0)]
-    p_low = None
-    for swing, forward in options:
-        xy = p_now[:2] + swing * side[:2] + forward * front[:2]
-        cand = st.poses[puller].with_position(np.array([*xy, c.table_z_m]))
-        if robot.can_reach(puller, cand, path_from=st.poses[puller]):
-            p_low = cand
-            break
-    if p_low is None or not robot.can_reach(slider, s_low, path_from=st.poses[slider]):
+    lay = _lay_down_spot(ctx, puller, st.poses[puller], front)
+    if lay is None or not robot.can_reach(slider, s_low, path_from=st.poses[slider]):
         return None
+    p_low, up = lay
     await robot.move({slider: s_low}, speed=c.transfer_speed_mps)
     await robot.move({puller: p_low}, speed=c.transfer_speed_mps)
     await robot.set_grip(puller, Grip.OPEN)
-    up = p_low.with_position(above(p_low.position, ctx.cfg.grasp.approach_m))
     await robot.move({puller: up}, speed=ctx.cfg.free_speed_mps)
     await robot.wait(c.regrasp_settle_s)
     frame, _ = await ctx.observe("regrasp")
