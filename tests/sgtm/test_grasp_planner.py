@@ -93,12 +93,9 @@ def test_table_regrasp_follows_a_bowed_stretch_to_the_cable_it_leaves_the_slider
 
 
 def test_table_regrasp_refuses_a_stretch_too_short_to_gain_room(bowed):
-    """And tracing knows it before laying the stretch down: a jam with this little held stays a knot."""
     bench, frame, at = bowed
     p_pos, s_pos = at(BOW_FROM_M), at(BOW_FROM_M + 0.12)
     assert tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=0.12) is None
-    assert not tracing._can_rehang(bench.ctx.cfg.tracing, 0.12)
-    assert tracing._can_rehang(bench.ctx.cfg.tracing, BOW_M)
 
 
 def test_table_regrasp_lays_down_only_where_the_released_jaws_can_lift():

@@ -12,7 +12,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from server.core import Arm, Grip, Pose
-from server.sgtm.config import PhysicalTracingConfig
 from server.sgtm.context import TrialContext
 from server.sgtm.events import StopChecked
 from server.sgtm.grasp_planner import (
@@ -424,12 +423,6 @@ def _regrasp_target(
     return None
 
 
-def _can_rehang(c: PhysicalTracingConfig, held_m: float) -> bool:
-    """Whether a held stretch this long, laid on the table, leaves room for a re-grasp between the jaws: at least
-    ``regrasp_min_along_m`` from the sliding arm's and ``regrasp_end_clear_m`` short of the pulling arm's."""
-    return held_m > c.regrasp_min_along_m + c.regrasp_end_clear_m
-
-
 def _plug_at_cage(ctx: TrialContext, res: StopResult, remaining_m: float) -> bool:
     """A pull stopped by the torque limit with nothing ahead of the sliding gripper, in the last stretch where the
     stop condition looks for the endpoint: the plug has reached the cage (it cannot pass), hidden under the
@@ -492,11 +485,6 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
     for k in range(1, c.max_segments + 1):
         await ctx.check_time()
         puller_room = behind + c.segment_m <= max_behind + eps
-        if jams and puller_room and not _can_rehang(c, behind + advanced + slack):
-            # Too little cable held to lay down and re-grasp between the jaws: the jam stays a knot ahead.
-            return PrimitiveOutcome(
-                Outcome.KNOT_FOUND, {**detail, "traced_m": round(traced_m, 3), "by_force": True, "short_hold": True}
-            )
         if jams or not (puller_room or advanced + c.segment_m <= tp.ahead + eps):
             again = await _regrasp_on_table(
                 ctx, slider, puller, s_home, yaw, front, max_behind, behind + advanced + slack
