@@ -38,7 +38,10 @@ def _group(rows: Sequence[dict]) -> dict:
     per: dict[str, dict] = {}
     recoveries: dict[str, int] = {}
     refused: dict[str, dict[str, int]] = {}
+    lost: dict[str, int] = {}
     for m in mixes:
+        for why, c in (m.get("regrasps_lost") or {}).items():
+            lost[why] = lost.get(why, 0) + c
         for prim, p in (m.get("per_primitive") or {}).items():
             q = per.setdefault(prim, {"count": 0, "outcomes": {}, **{k: 0.0 for k in TIME_KEYS}})
             q["count"] += p["count"]
@@ -83,6 +86,7 @@ def _group(rows: Sequence[dict]) -> dict:
         "table_regrasps_per_trace": round(sum(m.get("table_regrasps", 0) for m in mixes) / traces, 2)
         if traces
         else None,
+        "regrasps_lost": lost,
         "segments_per_trace": round(sum(m.get("trace_segments", 0) for m in mixes) / traces, 2) if traces else None,
         "mean_wall_s": mean_wall,
         "wall_s_per_trial": wall,
@@ -146,6 +150,9 @@ def describe(rep: dict) -> list[str]:
             f"  physical tracing: {_v(g['segments_per_trace'])} segments and "
             f"{_v(g['table_regrasps_per_trace'])} table re-grasps per trace"
         )
+        if g["regrasps_lost"]:  # logs from before the trace said why carry none
+            lost = ", ".join(f"{why} {n}" for why, n in g["regrasps_lost"].items())
+            lines.append(f"  traces lost at a table re-grasp (total): {lost}")
         w = g["wall_s_per_trial"]
         lines.append(
             f"  wall time per trial {_v(g['mean_wall_s'])} s: "

@@ -1,6 +1,7 @@
 """Where a trial's actions and time went, from its event stream: the count and outcomes of each primitive, the
-recovery shakes by the failure they answered, the plans refused before moving, physical tracing's segments and
-table re-grasps, and the trial clock split into robot motion, camera exposures, perception and planning."""
+recovery shakes by the failure they answered, the plans refused before moving, physical tracing's segments, table
+re-grasps and the re-grasps it lost the cable at (by why), and the trial clock split into robot motion, camera
+exposures, perception and planning."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ def action_mix(events: Sequence[TrialEvent]) -> dict[str, Any]:
     recoveries = {c.value: 0 for c in RecoveryCause}
     refused: dict[str, dict[str, int]] = {}
     regrasps = segments = 0
+    lost: dict[str, int] = {}
     for e in events:
         if isinstance(e, ActionStarted):
             per.setdefault(e.primitive, _empty_primitive())["count"] += 1
@@ -37,6 +39,9 @@ def action_mix(events: Sequence[TrialEvent]) -> dict[str, Any]:
             if e.primitive == Primitive.PHYSICAL_TRACE:
                 regrasps += int(e.detail.get("regrasps", 0))
                 segments += int(e.detail.get("segments", 0))
+                why = e.detail.get("regrasp")
+                if isinstance(why, str):
+                    lost[why] = lost.get(why, 0) + 1
         elif isinstance(e, PlanRefused):
             r = refused.setdefault(e.primitive, {})
             r[e.outcome] = r.get(e.outcome, 0) + 1
@@ -51,6 +56,7 @@ def action_mix(events: Sequence[TrialEvent]) -> dict[str, Any]:
         "recovery_shakes": recoveries,
         "refused_plans": refused,
         "table_regrasps": regrasps,
+        "regrasps_lost": lost,
         "trace_segments": segments,
         "trial_s": round(end, 2),
         "between_actions_s": round(max(end - accounted, 0.0), 2),

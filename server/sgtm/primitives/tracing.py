@@ -264,11 +264,11 @@ async def _regrasp_on_table(
     front: np.ndarray,
     max_behind: float,
     held_m: float,
-) -> tuple[float, float] | None:
+) -> tuple[float, float] | str:
     """Bring the pulling arm back toward the sliding arm: lay the held stretch (``held_m`` of cable) on the
     table, re-grasp it ``regrasp_m`` of cable behind the sliding arm (planned on a fresh frame, along the laid
     stretch), and lift back to the dangle height. Returns the pulling arm's new distance behind the sliding arm
-    and the slack that leaves in the held stretch, or None if no re-grasp could be made."""
+    and the slack that leaves in the held stretch, or why no re-grasp could be made (logged with the trace)."""
     c = ctx.cfg.tracing
     robot = ctx.robot
     st = await robot.state()
@@ -277,7 +277,7 @@ async def _regrasp_on_table(
     s_low = st.poses[slider].with_position(np.array([*st.poses[slider].position[:2], c.table_z_m]))
     lay = _lay_down_spot(ctx, puller, st.poses[puller], front)
     if lay is None or not robot.can_reach(slider, s_low, path_from=st.poses[slider]):
-        return None
+        return "no_lay_down_spot"
     p_low, up = lay
     await robot.move({slider: s_low}, speed=c.transfer_speed_mps)
     await robot.move({puller: p_low}, speed=c.transfer_speed_mps)
@@ -291,10 +291,10 @@ async def _regrasp_on_table(
         lambda: _regrasp_target(ctx, frame, puller, s_pos, p_pos, held_m, start=up), kind="planning"
     )
     if target is None:
-        return None
+        return "no_regrasp_target"
     g, held = target
     if not await grasp(ctx, puller, g, Grip.PINCH):
-        return None
+        return "regrasp_closed_on_nothing"
     # Never further back than the pulling arm's room (the held stretch then starts a little slack).
     behind = min(held, max_behind - c.segment_m)
     await robot.move(
@@ -489,11 +489,11 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
             again = await _regrasp_on_table(
                 ctx, slider, puller, s_home, yaw, front, max_behind, behind + advanced + slack
             )
-            if again is None:
+            if isinstance(again, str):
                 await release_all(ctx)
                 return PrimitiveOutcome(
                     Outcome.GRASP_MISSED,
-                    {**detail, "arm": puller.value, "regrasp": True, "traced_m": round(traced_m, 3)},
+                    {**detail, "arm": puller.value, "regrasp": again, "traced_m": round(traced_m, 3)},
                 )
             detail["regrasps"] += 1
             behind, slack = again
