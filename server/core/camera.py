@@ -69,15 +69,6 @@ class CameraModel(Intrinsics):
         pts[z <= 0] = 0.0
         return pts.astype(np.float32)
 
-    def in_view(self, point: np.ndarray, margin_m: float = 0.0) -> bool:
-        """Whether a base-frame point lies in front of the camera and inside the image, at least ``margin_m``
-        (measured at the point's depth) from its edges."""
-        (u, v), z = self.project(np.asarray(point, dtype=np.float64))
-        if not z > 0:
-            return False
-        mu, mv = margin_m * self.fx / z, margin_m * self.fy / z
-        return bool(mu <= u <= self.width - 1 - mu and mv <= v <= self.height - 1 - mv)
-
     def depth_of(self, point: np.ndarray) -> float:
         """Distance of a base-frame point from the camera along the optical axis."""
         return float(self.project(np.asarray(point))[1])

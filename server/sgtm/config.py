@@ -99,15 +99,10 @@ class PhysicalTracingConfig:
     regrasp_settle_s: float = 1.0  # ours: let the laid stretch come to rest before the frame is taken
     regrasp_forward_m: tuple[float, ...] = (0.0, 0.1, 0.2)  # ours: laid down this far forward, if the spot
     # straight down is out of reach
-    # ours: and at least this far inside the camera's view, so the frame the re-grasp is planned on sees the
-    # stretch (tier 1 seed 10 laid it at the image's edge, 0.8 m from the sliding arm, and found no cable there)
-    regrasp_view_margin_m: float = 0.1
     regrasp_corridor_m: float = 0.015  # ours: a straight laid stretch lies within this of the line between the jaws
     regrasp_seed_m: float = 0.06  # ours: the gripper above the released jaws hides the cable this far round them
     regrasp_seed_tries: int = 3  # ours: strands seen round them tried as the laid stretch
-    regrasp_min_strand_m: float = 0.05  # ours: shorter strands there are specks, not the stretch
     regrasp_jaws_m: float = 0.04  # ours: the laid stretch reaches the sliding arm's jaws within this of them
-    regrasp_route_m: float = 0.02  # ours: and the re-grasp lies within this of its route between the jaws
     regrasp_bowed_window_m: float = 0.08  # ours: along a bowed stretch, this close to regrasp_m of cable
     regrasp_min_along_m: float = 0.1  # ours: the re-grasp is this far from the sliding arm's jaws at least
     regrasp_end_clear_m: float = 0.05  # ours: and this far short of the pulling arm's

@@ -3,12 +3,11 @@ laid along a known curve (measured along the curve, not across it)."""
 
 import asyncio
 from collections.abc import Callable
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from server.core import Arm, CameraModel, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.grasp_planner import strand_arclength, strand_pixels
 from server.sgtm.primitives import tracing
 from server.sgtm.primitives.grasping import metres_per_px
@@ -93,102 +92,34 @@ def test_table_regrasp_follows_a_bowed_stretch_to_the_cable_it_leaves_the_slider
     assert abs(rel[0] * line[1] - rel[1] * line[0]) > 0.15
 
 
-@pytest.fixture(scope="module")
-def doubled_back():
-    """The bowed stretch, with the cable beyond the sliding jaws looping round and lying back along the line
-    between the jaws (as untraced cable laid down beside the sliding arm can): connected, but not the stretch."""
-    r = 0.0025
-    lead = np.column_stack([np.full(60, 0.25), np.linspace(0.45, 0.15, 60), np.full(60, r)])
-    centre = np.array([0.25 + RADIUS_M, 0.15])
-    th = np.linspace(np.pi, 2 * np.pi, 120)[1:]
-    bow = np.column_stack([centre[0] + RADIUS_M * np.cos(th), centre[1] + RADIUS_M * np.sin(th), np.full(len(th), r)])
-    x1 = bow[-1, 0]
-    up = np.column_stack([np.full(20, x1), np.linspace(0.15, 0.25, 21)[1:], np.full(20, r)])
-    a = np.linspace(0.0, np.pi, 30)[1:]
-    over = np.column_stack([x1 - 0.05 + 0.05 * np.cos(a), 0.25 + 0.05 * np.sin(a), np.full(len(a), r)])
-    down = np.column_stack([np.full(12, x1 - 0.1), np.linspace(0.25, 0.19, 13)[1:], np.full(12, r)])
-    b = np.linspace(0.0, -np.pi / 2, 15)[1:]
-    turn = np.column_stack([x1 - 0.14 + 0.04 * np.cos(b), 0.19 + 0.04 * np.sin(b), np.full(len(b), r)])
-    back = np.column_stack([np.linspace(x1 - 0.14, 0.35, 25)[1:], np.full(24, 0.15), np.full(24, r)])
-    poly = curves.concat(lead, bow, up, over, down, turn, back)
-    length = curves.polyline_length(poly)
-    world = World(WorldConfig(cable=CableConfig(length_m=length, n_vertices=round(length / 0.0133) + 1)))
-    world.set_cable(resample_polyline(poly, world.cfg.cable.n_vertices))
-    world.settle(0.5)
-    bench = Bench(world, perception="classical")
-    scene, _, _ = bench.scene()
-    yield bench, scene.frame, bow[0], bow[-1]
-    bench.close()
-
-
-def test_table_regrasp_keeps_to_the_stretchs_route_not_cable_beyond_the_jaws(doubled_back):
-    """Tier 0 seed 7 re-grasped cable that touched the stretch but lay beyond the sliding jaws, and the pulling
-    arm then drew that back through the cage. Cable on the line between the jaws is passed over when the
-    stretch's own route from jaws to jaws does not run there: the re-grasp is on the bow."""
-    bench, frame, p_pos, s_pos = doubled_back
-    got = tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=BOW_M)
-    assert got is not None
-    g, left_to_slider = got
-    assert abs(float(g.point[1]) - 0.15) > 0.08  # on the bow, not on the cable lying back along the chord
-    assert left_to_slider == pytest.approx(bench.ctx.cfg.tracing.regrasp_m, abs=0.04)
-
-
 def test_table_regrasp_refuses_a_stretch_too_short_to_gain_room(bowed):
     bench, frame, at = bowed
     p_pos, s_pos = at(BOW_FROM_M), at(BOW_FROM_M + 0.12)
     assert tracing._regrasp_target(bench.ctx, frame, Arm.RIGHT, s_pos, p_pos, held_m=0.12) is None
 
 
-@pytest.fixture(scope="module")
-def yumi():
-    bench = Bench(World(WorldConfig()), perception="oracle")
-    yield bench
-    bench.close()
-
-
-def _overhead(bench: Bench) -> CameraModel:
-    cam = bench.camera.renderer.camera
-    return CameraModel.posed(cam.intrinsics, cam.T_base_camera)
-
-
-def test_table_regrasp_lays_down_where_the_camera_sees_the_stretch(yumi):
-    """Tier 1 seed 10 lost its trace here: the right arm, 0.8 m behind the sliding arm, laid the stretch down at
-    (0.117, -0.539), on the image's edge, and the re-grasp frame showed no laid cable to take. The spot chosen
-    is the first reachable one well inside the view, moved toward the sliding arm."""
-    camera = _overhead(yumi)
-    arm, front = Arm.RIGHT, np.array([0.0, 1.0, 0.0])
-    start = Pose.top_down(np.array([0.3, -0.52, 0.45]), 0.0)
-    anywhere = replace(
-        yumi.ctx, cfg=replace(yumi.ctx.cfg, tracing=replace(yumi.ctx.cfg.tracing, regrasp_view_margin_m=-1.0))
-    )
-    first = tracing._lay_down_spot(anywhere, arm, start, front, camera)
-    assert first is not None
-    assert not camera.in_view(np.asarray(first[0].position), yumi.ctx.cfg.tracing.regrasp_view_margin_m)
-    spot = tracing._lay_down_spot(yumi.ctx, arm, start, front, camera)
-    assert spot is not None
-    low = np.asarray(spot[0].position)
-    assert camera.in_view(low, yumi.ctx.cfg.tracing.regrasp_view_margin_m)
-    assert low[1] > np.asarray(first[0].position)[1]  # toward the sliding arm
-
-
-def test_table_regrasp_lays_down_only_where_the_released_jaws_can_lift(yumi):
+def test_table_regrasp_lays_down_only_where_the_released_jaws_can_lift():
     """Tier 1 seed 0 faulted here: the left arm laid the stretch down at (0.408, 0.462) and, released, could not
     lift 5 cm (a singularity low and far out to its side). The spot chosen is one the arm lays down at and
     lifts from, on the simulated YuMi."""
-    robot, arm = yumi.robot, Arm.LEFT
-    start = Pose.top_down(np.array([0.4084, 0.3118, 0.45]), -0.6)
-    first = Pose.top_down(np.array([0.4084, 0.4618, 0.01]), -0.6)  # the first spot tried: swung 0.15 m
-    assert robot.can_reach(arm, first, path_from=start)
-    assert not robot.can_reach(arm, first.with_position(np.array([0.4084, 0.4618, 0.06])), path_from=first)
-    spot = tracing._lay_down_spot(yumi.ctx, arm, start, np.array([1.0, 0.0, 0.0]), _overhead(yumi))
-    assert spot is not None
-    low, up = spot
-    assert np.linalg.norm(np.asarray(low.position)[:2] - np.asarray(first.position)[:2]) > 0.1
+    bench = Bench(World(WorldConfig()), perception="oracle")
+    try:
+        robot, arm = bench.robot, Arm.LEFT
+        start = Pose.top_down(np.array([0.4084, 0.3118, 0.45]), -0.6)
+        first = Pose.top_down(np.array([0.4084, 0.4618, 0.01]), -0.6)  # the first spot tried: swung 0.15 m
+        assert robot.can_reach(arm, first, path_from=start)
+        assert not robot.can_reach(arm, first.with_position(np.array([0.4084, 0.4618, 0.06])), path_from=first)
+        spot = tracing._lay_down_spot(bench.ctx, arm, start, np.array([1.0, 0.0, 0.0]))
+        assert spot is not None
+        low, up = spot
+        assert np.linalg.norm(np.asarray(low.position)[:2] - np.asarray(first.position)[:2]) > 0.1
 
-    async def lay_down_and_lift() -> None:
-        await robot.move({arm: start})
-        await robot.move({arm: low})
-        await robot.set_grip(arm, Grip.OPEN)
-        await robot.move({arm: up})
+        async def lay_down_and_lift() -> None:
+            await robot.move({arm: start})
+            await robot.move({arm: low})
+            await robot.set_grip(arm, Grip.OPEN)
+            await robot.move({arm: up})
 
-    asyncio.run(lay_down_and_lift())  # raises a RobotFault if any path is refused
+        asyncio.run(lay_down_and_lift())  # raises a RobotFault if any path is refused
+    finally:
+        bench.close()

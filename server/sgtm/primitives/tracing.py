@@ -11,7 +11,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from server.core import Arm, CameraModel, Grip, Pose
+from server.core import Arm, Grip, Pose
 from server.sgtm.context import TrialContext
 from server.sgtm.events import StopChecked
 from server.sgtm.grasp_planner import (
@@ -145,7 +145,6 @@ class TracePlan:
     ahead: float  # how far forward along the slide the sliding arm can go from its station
     behind: float
     traced_m: float
-    camera: CameraModel  # the overhead camera's model, for laying the stretch down where it sees it
 
 
 def _reachable_as(ctx: TrialContext, arm: Arm, g: Grasp, start: Pose | None = None) -> Grasp | None:
@@ -232,37 +231,28 @@ def plan_trace(ctx: TrialContext, scene: Scene, params: TraceParams) -> TracePla
         }
         if all(path_ok(ctx, a, Pose.top_down(g.point, g.yaw), lifts[a]) for a, g in ((slider, gs_ok), (puller, gp_ok))):
             ahead = _forward_room(ctx, slider, s_home, front, yaw)
-            return TracePlan(
-                slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, ahead, behind, traced, scene.frame.camera
-            )
+            return TracePlan(slider, puller, gs_ok, gp_ok, front, yaw, s_home, max_behind, ahead, behind, traced)
     raise NoGrasp("the arms cannot take up the cable for tracing there", unreachable=True)
 
 
-def _lay_down_spot(
-    ctx: TrialContext, puller: Arm, start: Pose, front: np.ndarray, camera: CameraModel
-) -> tuple[Pose, Pose] | None:
+def _lay_down_spot(ctx: TrialContext, puller: Arm, start: Pose, front: np.ndarray) -> tuple[Pose, Pose] | None:
     """Where the pulling arm lays the held stretch down (swung sideways, toward the middle of the workspace first,
     else moved forward) and the pose it lifts to once released; both paths checked, since low and far out to the
-    side that lift can pass a singularity. The first such spot well inside the camera's view, where the re-grasp
-    frame will see the stretch; else the first reachable one. None if no spot is reachable."""
+    side that lift can pass a singularity. None if no spot is reachable."""
     c = ctx.cfg.tracing
     side = np.array([-front[1], front[0], 0.0])
     p_now = np.asarray(start.position)
     middle_x = float(np.mean(c.station_x_m))
     if abs(p_now[0] + side[0] * c.regrasp_swing_m - middle_x) > abs(p_now[0] - side[0] * c.regrasp_swing_m - middle_x):
         side = -side
-    reachable: tuple[Pose, Pose] | None = None
     for forward in c.regrasp_forward_m:
         for swing in (c.regrasp_swing_m, -c.regrasp_swing_m, 0.0):
             xy = p_now[:2] + swing * side[:2] + forward * front[:2]
             low = start.with_position(np.array([*xy, c.table_z_m]))
             up = low.with_position(above(low.position, ctx.cfg.grasp.approach_m))
-            if not path_ok(ctx, puller, start, (low, up)):
-                continue
-            if camera.in_view(np.asarray(low.position), c.regrasp_view_margin_m):
+            if path_ok(ctx, puller, start, (low, up)):
                 return low, up
-            reachable = reachable or (low, up)
-    return reachable
+    return None
 
 
 async def _regrasp_on_table(
@@ -274,7 +264,6 @@ async def _regrasp_on_table(
     front: np.ndarray,
     max_behind: float,
     held_m: float,
-    camera: CameraModel,
 ) -> tuple[float, float] | str:
     """Bring the pulling arm back toward the sliding arm: lay the held stretch (``held_m`` of cable) on the
     table, re-grasp it ``regrasp_m`` of cable behind the sliding arm (planned on a fresh frame, along the laid
@@ -286,7 +275,7 @@ async def _regrasp_on_table(
     # Lay the sliding arm's end down first, then the held stretch swung sideways: the untraced cable that hangs
     # from the sliding arm (often leaning back under the held stretch) then lies apart from the stretch.
     s_low = st.poses[slider].with_position(np.array([*st.poses[slider].position[:2], c.table_z_m]))
-    lay = _lay_down_spot(ctx, puller, st.poses[puller], front, camera)
+    lay = _lay_down_spot(ctx, puller, st.poses[puller], front)
     if lay is None or not robot.can_reach(slider, s_low, path_from=st.poses[slider]):
         return "no_lay_down_spot"
     p_low, up = lay
@@ -320,31 +309,18 @@ async def _regrasp_on_table(
 
 
 def _laid_stretch(
-    ctx: TrialContext,
-    frame: Frame,
-    valid: np.ndarray,
-    p_pos: np.ndarray,
-    s_pos: np.ndarray,
-    held_m: float,
-    radius_px: int,
+    ctx: TrialContext, frame: Frame, valid: np.ndarray, p_pos: np.ndarray, s_pos: np.ndarray, radius_px: int
 ) -> tuple[tuple[int, int], np.ndarray]:
     """The seed pixel and the strand (pixels v, u) of the stretch laid down from the pulling arm's jaws: the
-    gripper above them hides the cable under them, so the strands seen around them are the stretch, the traced
-    cable behind it and any other cable lying there. The stretch is the strand that reaches the sliding arm's jaws
-    with about the held cable's length (the untraced cable reaches them too, with more); failing that, the one
-    that runs nearest them. Cable rising toward the released jaws and specks shorter than
-    ``regrasp_min_strand_m`` seed nothing (each once used up a try)."""
+    gripper above them hides the cable under them, so the strands seen around them are the stretch and the traced
+    cable behind it; the stretch is the one that runs nearest the sliding arm's jaws."""
     c = ctx.cfg.tracing
-    mpp = metres_per_px(frame)
     vs, us = np.nonzero(valid)
     (pu, pv), _ = frame.camera.project(p_pos)
     d = np.hypot(us - pu, vs - pv)
-    near = np.flatnonzero(d < max(c.regrasp_seed_m / mpp, float(d.min()) + 1.0))
-    near = near[frame.points[vs[near], us[near], 2] < c.regrasp_on_table_radii * ctx.cable_radius_m]
-    min_px = c.regrasp_min_strand_m * 2 * ctx.cable_radius_m / mpp**2  # pixels a strand that long covers
+    near = np.flatnonzero(d < max(c.regrasp_seed_m / metres_per_px(frame), float(d.min()) + 1.0))
     taken = np.zeros(valid.shape, bool)
-    by_length: tuple[float, tuple[int, int], np.ndarray] | None = None
-    by_reach: tuple[float, tuple[int, int], np.ndarray] | None = None
+    best: tuple[float, tuple[int, int], np.ndarray] | None = None
     tries = 0
     for k in near[np.argsort(d[near])]:
         if taken[vs[k], us[k]]:
@@ -353,22 +329,13 @@ def _laid_stretch(
         strand = strand_pixels(frame, valid, seed, radius_px, ctx.cfg.grasp.strand_step_m)
         taken[strand[:, 0], strand[:, 1]] = True
         taken[vs[k], us[k]] = True
-        if len(strand) < min_px:
-            continue
-        to_jaws = np.linalg.norm(frame.points[strand[:, 0], strand[:, 1], :2] - s_pos[:2], axis=1)
-        reach = float(to_jaws.min())
-        if by_reach is None or reach < by_reach[0]:
-            by_reach = (reach, seed, strand)
-        at_jaws = np.flatnonzero(to_jaws < c.regrasp_jaws_m)
-        if len(at_jaws):
-            along = strand_arclength(frame, strand, seed)[at_jaws] + to_jaws[at_jaws]
-            miss = abs(float(along.min()) - held_m)
-            if by_length is None or miss < by_length[0]:
-                by_length = (miss, seed, strand)
+        if len(strand):
+            reach = float(np.linalg.norm(frame.points[strand[:, 0], strand[:, 1], :2] - s_pos[:2], axis=1).min())
+            if best is None or reach < best[0]:
+                best = (reach, seed, strand)
         tries += 1
         if tries >= c.regrasp_seed_tries:
             break
-    best = by_length or by_reach
     if best is None:
         return (int(us[0]), int(vs[0])), np.zeros((0, 2), dtype=np.int64)
     return best[1], best[2]
@@ -386,8 +353,7 @@ def _regrasp_target(
     """The re-grasp on the stretch just laid down, and the cable it leaves between it and the sliding arm's jaws.
 
     The stretch is the cable connected (by depth continuity) to the cable under the pulling arm's jaws, lying on
-    the table (not on another strand), on its route to the sliding arm's jaws (None if it is not seen to reach
-    them). Where it runs straight from jaws to jaws, take cable in that corridor
+    the table (not on another strand). Where it runs straight from jaws to jaws, take cable in that corridor
     nearest ``regrasp_m`` from the sliding arm. A laid stretch often bows sideways instead: then follow it along
     its own curve from the pulling arm's jaws and take the point that leaves ``regrasp_m`` of cable to the sliding
     arm's, within ``regrasp_bowed_window_m`` of that. Either way at least ``regrasp_min_along_m`` from the sliding
@@ -401,13 +367,7 @@ def _regrasp_target(
         return None
     span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
     seed, strand = _laid_stretch(
-        ctx,
-        frame,
-        valid,
-        p_pos,
-        s_pos,
-        held_m,
-        int(max(span, held_m) / metres_per_px(frame)) + c.regrasp_strand_pad_px,
+        ctx, frame, valid, p_pos, s_pos, int(max(span, held_m) / metres_per_px(frame)) + c.regrasp_strand_pad_px
     )
     pts = frame.points[strand[:, 0], strand[:, 1]].astype(np.float64)
     d_slider = np.linalg.norm(pts[:, :2] - s_pos[:2], axis=1)
@@ -421,25 +381,20 @@ def _regrasp_target(
     rel = pts[:, :2] - s_pos[:2]
     along = rel @ axis
     off = np.abs(rel[:, 0] * axis[1] - rel[:, 1] * axis[0])
-    # The stretch's route: the shortest way along the strand from the pulling arm's jaws to where it first
-    # reaches the sliding arm's (the untraced cable beyond them is further along). Cable of another strand that
-    # touches the stretch joins the strand but branches off that route. No route, no re-grasp: a target off the
-    # stretch would have the pulling arm draw other cable back through the cage.
-    from_puller = strand_arclength(frame, strand, seed)
-    at_jaws = np.flatnonzero((d_slider < c.regrasp_jaws_m) & np.isfinite(from_puller))
-    if not len(at_jaws):
-        return None
-    end = at_jaws[np.argmin(from_puller[at_jaws])]
-    length = float(from_puller[end] + d_slider[end])
-    from_jaws = strand_arclength(frame, strand, (int(strand[end, 1]), int(strand[end, 0])))
-    between &= from_puller + from_jaws < from_puller[end] + c.regrasp_route_m
-    to_slider = length - from_puller
     # A re-grasp further back than the pulling arm's room less a segment gains nothing: that is not the stretch.
     gains = d_slider <= c.max_behind_m - c.segment_m
-    # Straight: on the line between the jaws.
     straight = np.flatnonzero(between & gains & (off < c.regrasp_corridor_m) & (along > c.regrasp_min_along_m))
     straight = straight[np.argsort(np.abs(along[straight] - c.regrasp_m))]
-    # Bowed: the point that leaves about ``regrasp_m`` of cable to the sliding jaws along the stretch.
+    # Bowed: along the stretch, measured the same way to where it reaches the sliding jaws (the first cable there
+    # from the pulling arm's side; the untraced cable beyond them is further along), else what the pulls held.
+    from_puller = strand_arclength(frame, strand, seed)
+    at_jaws = np.flatnonzero((d_slider < c.regrasp_jaws_m) & np.isfinite(from_puller))
+    if len(at_jaws):
+        end = at_jaws[np.argmin(from_puller[at_jaws])]
+        length = float(from_puller[end] + d_slider[end])
+    else:
+        length = max(held_m, span)
+    to_slider = length - from_puller
     bowed = np.flatnonzero(
         between & (from_puller > c.regrasp_end_clear_m) & (np.abs(to_slider - c.regrasp_m) < c.regrasp_bowed_window_m)
     )
@@ -532,7 +487,7 @@ async def execute_trace(ctx: TrialContext, tp: TracePlan) -> PrimitiveOutcome:
         puller_room = behind + c.segment_m <= max_behind + eps
         if jams or not (puller_room or advanced + c.segment_m <= tp.ahead + eps):
             again = await _regrasp_on_table(
-                ctx, slider, puller, s_home, yaw, front, max_behind, behind + advanced + slack, tp.camera
+                ctx, slider, puller, s_home, yaw, front, max_behind, behind + advanced + slack
             )
             if isinstance(again, str):
                 await release_all(ctx)
