@@ -8,7 +8,7 @@ import asyncio
 import json
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
@@ -17,8 +17,10 @@ from sqlalchemy.ext.asyncio import AsyncSession, async_sessionmaker
 from server.db.base import utcnow
 from server.db.models import ModelEntry, ModelSource
 from server.vision.learned.config import Role
-from server.vision.learned.model_file import ModelFile, ModelFileError, sha256_of
 from server.vision.learned.shipped import SHIPPED_DIR, ModelRef, manifest
+
+if TYPE_CHECKING:
+    from server.vision.learned.model_file import ModelFile
 
 MODELS_DIR = "models"
 
@@ -31,7 +33,17 @@ class RegistryError(ValueError):
         self.status = status
 
 
+def _load(path: Path, sha256: str | None) -> ModelFile:
+    """Read a model file, checked by its sha256 (torch reads it: imported here, so the service starts without
+    importing torch until a model is used)."""
+    from server.vision.learned.model_file import ModelFile
+
+    return ModelFile.load(path, sha256)
+
+
 def _copy_in(src: Path, dest: Path, sha: str) -> None:
+    from server.vision.learned.model_file import sha256_of
+
     if dest.exists() and sha256_of(dest) == sha:
         return
     tmp = dest.with_name(dest.name + ".tmp")
@@ -82,7 +94,9 @@ async def register(
     """Copy a model file into the registry and record it; a file already registered (same sha256) is a 409."""
     src = Path(src)
     # refuses a foreign, truncated or mismatching file by name; off the event loop (torch reads it)
-    model = await asyncio.to_thread(ModelFile.load, src, sha256)
+    from server.vision.learned.model_file import sha256_of
+
+    model = await asyncio.to_thread(_load, src, sha256)
     sha = sha256 if sha256 is not None else await asyncio.to_thread(sha256_of, src)
     rel = Path(MODELS_DIR) / f"{model.net.role.value}-{model.net.arch.value}-{sha[:12]}.pt"
     dest = Path(data_dir) / rel
@@ -126,10 +140,12 @@ async def _get(s: AsyncSession, model_id: int) -> ModelEntry:
 async def activate(sm: async_sessionmaker, data_dir: Path, model_id: int) -> ModelEntry:
     """Make ``model_id`` its role's active model, after checking its file against its sha256; on a mismatch
     nothing changes and the error names it."""
+    from server.vision.learned.model_file import ModelFileError
+
     async with sm() as s:
         entry = await _get(s, model_id)
         try:
-            await asyncio.to_thread(ModelFile.load, model_path(data_dir, entry), entry.sha256)
+            await asyncio.to_thread(_load, model_path(data_dir, entry), entry.sha256)
         except ModelFileError as e:
             raise RegistryError(f"model {model_id} cannot be activated: {e}") from None
         await s.execute(
@@ -198,7 +214,7 @@ async def export(sm: async_sessionmaker, data_dir: Path, model_id: int, dest: Pa
     async with sm() as s:
         entry = await _get(s, model_id)
     src = model_path(data_dir, entry)
-    await asyncio.to_thread(ModelFile.load, src, entry.sha256)
+    await asyncio.to_thread(_load, src, entry.sha256)
     dest = Path(dest)
     target = dest / Path(entry.path).name if dest.is_dir() or not dest.suffix else dest
     target.parent.mkdir(parents=True, exist_ok=True)

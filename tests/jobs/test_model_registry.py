@@ -4,6 +4,8 @@ activated (the previous model stays), the shipped models imported once on first 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
 
@@ -95,3 +97,12 @@ async def test_shipped_models_are_imported_once_and_activated_where_a_role_has_n
     assert ModelFile.load(out, by_role["endpoints"].sha256).net.role is Role.ENDPOINTS
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["sha256"] == by_role["endpoints"].sha256 and card["source"] == "shipped"
+
+
+def test_the_service_imports_without_torch() -> None:
+    """The registry reads model files with torch only when one is registered, activated or exported, so every
+    `sgtm serve` and `sgtm worker` start does not pay torch's import (about 3 s on this host)."""
+    heavy = "('torch', 'torchvision')"
+    code = f"import sys, server.app, server.jobs.runner\nprint([m for m in {heavy} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
