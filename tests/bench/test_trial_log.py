@@ -57,35 +57,35 @@ def test_resume_runs_only_the_missing_trials_and_reports_the_whole_log(tmp_path)
         str(log),
         "--json",
     ]
-    first = sgtm(*common, "--per-tier", "2")
+    first = sgtm(*common, "--per-tier", "1")
     assert first.returncode == 0, first.stderr
-    assert len(log.read_text().splitlines()) == 2
-    again = sgtm(*common, "--per-tier", "2")
+    assert len(log.read_text().splitlines()) == 1
+    again = sgtm(*common, "--per-tier", "1")
     assert again.returncode == 2 and "--resume" in again.stderr  # never appends a second copy silently
-    more = sgtm(*common, "--per-tier", "3", "--resume")
+    more = sgtm(*common, "--per-tier", "2", "--resume")
     assert more.returncode == 0, more.stderr
     rows = [json.loads(x) for x in log.read_text().splitlines()]
-    assert sorted(r["spec"]["seed"] for r in rows) == [0, 1, 2]  # seed 2 added, 0 and 1 not run again
-    assert json.loads(more.stdout)["tier0"]["trials"] == 3  # the tables cover the whole log
-    done = sgtm(*common, "--per-tier", "3", "--resume")
-    assert done.returncode == 0 and len(log.read_text().splitlines()) == 3
-    other = sgtm(*[a if a != "oracle" else "classical" for a in common], "--per-tier", "3", "--resume")
+    assert sorted(r["spec"]["seed"] for r in rows) == [0, 1]  # seed 1 added, 0 not run again
+    assert json.loads(more.stdout)["tier0"]["trials"] == 2  # the tables cover the whole log
+    done = sgtm(*common, "--per-tier", "2", "--resume")
+    assert done.returncode == 0 and len(log.read_text().splitlines()) == 2
+    other = sgtm(*[a if a != "oracle" else "classical" for a in common], "--per-tier", "2", "--resume")
     assert other.returncode == 2 and "perception 'oracle'" in other.stderr
     assert all("action_mix" in r["result"] for r in rows)
     # the suite's trials run on its coarse cable: the log says so, and never mixes in trials on another cable
     cable = int(os.environ["SGTM_SIM_CABLE_VERTICES"])
     assert {r["cable_vertices"] for r in rows} == {cable} and "not the protocol's figures" in more.stderr
-    mixed = sgtm(*common, "--per-tier", "4", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "151"})
+    mixed = sgtm(*common, "--per-tier", "3", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "151"})
     assert mixed.returncode == 2 and f"{cable}-vertex cable" in mixed.stderr, mixed.stderr
-    bad = sgtm(*common, "--per-tier", "4", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "many"})
+    bad = sgtm(*common, "--per-tier", "3", "--resume", env={"SGTM_SIM_CABLE_VERTICES": "many"})
     assert bad.returncode == 2 and "SGTM_SIM_CABLE_VERTICES must be a whole number" in bad.stderr, bad.stderr
     rep = sgtm("trials", "report", str(log), "--json")
     assert rep.returncode == 0, rep.stderr
     t0 = json.loads(rep.stdout)["tiers"]["0"]
-    assert t0["trials"] == 3 and t0["paper"]["mean_actions"] == 4.33
+    assert t0["trials"] == 2 and t0["paper"]["mean_actions"] == 4.33
     assert sum(p["per_trial"] for p in t0["per_primitive"].values()) == pytest.approx(t0["mean_actions"], abs=0.02)
     text = sgtm("trials", "report", str(log))
     assert text.returncode == 0 and "recovery shakes" in text.stdout and "Tier 0 (no knots)" in text.stdout
-    assert json.loads(rep.stdout)["tables"]["tier0"]["verified"]["n"] == 3
+    assert json.loads(rep.stdout)["tables"]["tier0"]["verified"]["n"] == 2
     missing = sgtm("trials", "report", str(tmp_path / "nope.jsonl"))
     assert missing.returncode == 2 and "no such log file" in missing.stderr

@@ -18,8 +18,9 @@ from server.vision.backends import make
 
 
 def straightened(world: World) -> np.ndarray:
-    """What a Reidemeister move leaves on an untangled cable: long straight runs joined by wide turns."""
-    r, n = world.cfg.cable.radius_m, world.cfg.cable.n_vertices
+    """What a Reidemeister move leaves on an untangled cable: long straight runs joined by wide turns (as many as
+    the cable's length makes; a cable longer than two runs and their turns ends in a tail)."""
+    r, n, length = world.cfg.cable.radius_m, world.cfg.cable.n_vertices, world.cfg.cable.length_m
     leg = np.column_stack([np.full(80, 0.22), np.linspace(-0.42, 0.42, 80), np.full(80, r)])
     th = np.linspace(0.0, np.pi, 40)[1:-1]
     turn = np.column_stack([0.36 - 0.14 * np.cos(th), 0.42 + 0.14 * np.sin(th), np.full(len(th), r)])
@@ -27,7 +28,9 @@ def straightened(world: World) -> np.ndarray:
     th2 = np.linspace(0.0, np.pi, 40)[1:-1]
     turn2 = np.column_stack([0.60 - 0.10 * np.cos(th2), -0.42 - 0.10 * np.sin(th2), np.full(len(th2), r)])
     poly = curves.concat(leg, turn, back, turn2)
-    rest = world.cfg.cable.length_m - curves.polyline_length(poly)
+    rest = length - curves.polyline_length(poly)
+    if rest <= 0:
+        return curves.trim_to_length(poly, length, n)
     tail = np.column_stack([np.full(40, 0.70), np.linspace(-0.42, -0.42 + rest, 40), np.full(40, r)])
     return resample_polyline(curves.concat(poly, tail), n)
 

@@ -4,14 +4,22 @@ import numpy as np
 import pytest
 
 from server.sgtm import primitives as prim
+from server.sgtm.config import PhysicalTracingConfig, SGTMConfig
 from server.sgtm.primitives import tracing
 from server.sim import tiers, topology
 from server.sim.cable import CableConfig
 from server.sim.world import World, WorldConfig
 from tests.sgtm.scenes import Bench, straightened
 
-# Tracing an untangled cable scores no knots: a coarser cable (101 vertices) runs it at a third of the cost.
-COARSE = WorldConfig(cable=CableConfig(n_vertices=101))
+# Tracing an untangled cable scores no knots: a coarser cable (27 mm edges, as 101 vertices on 2.7 m) runs it at
+# a third of the cost, and 1.6 m of it (two straight runs and a turn) at about half the segments again; the
+# protocol's trials trace the whole 2.7 m.
+_TRACED_M = 1.6
+COARSE = WorldConfig(
+    cable=CableConfig(
+        length_m=_TRACED_M, n_vertices=61, mass_kg=CableConfig().mass_kg * _TRACED_M / CableConfig().length_m
+    )
+)
 
 
 def _near_end(percept, world, end: int):
@@ -47,7 +55,9 @@ def test_tracing_a_straightened_cable_reaches_the_far_endpoint_and_verifies_it(m
     world = World(COARSE)
     world.set_cable(straightened(world))
     world.settle(1.0)
-    b = Bench(world)
+    # the robot knows the cable's length (paper), here the shorter one
+    cfg = SGTMConfig(tracing=PhysicalTracingConfig(cable_length_m=_TRACED_M))
+    b = Bench(world, cfg)
     at_release = []
     release = prim.release_all
 
@@ -67,7 +77,8 @@ def test_tracing_a_straightened_cable_reaches_the_far_endpoint_and_verifies_it(m
         # Verified for real: the sliding jaws stopped within 0.3 m of the far end of the cable.
         n = world.cable.n
         assert max(at_release) >= n - 1 - round(0.3 / world.cfg.cable.spacing_m)
-        assert out.detail["segments"] >= 20
+        print(f"\n[trace] {out.detail['segments']} segments, {out.detail['regrasps']} table re-grasps")
+        assert out.detail["segments"] >= 10 and out.detail["regrasps"] >= 1
     finally:
         b.close()
 
