@@ -102,6 +102,7 @@ class PhysicalTracingConfig:
     regrasp_corridor_m: float = 0.015  # ours: a straight laid stretch lies within this of the line between the jaws
     regrasp_seed_m: float = 0.06  # ours: the gripper above the released jaws hides the cable this far round them
     regrasp_seed_tries: int = 3  # ours: strands seen round them tried as the laid stretch
+    regrasp_min_strand_m: float = 0.05  # ours: shorter strands there are specks, not the stretch
     regrasp_jaws_m: float = 0.04  # ours: the laid stretch reaches the sliding arm's jaws within this of them
     regrasp_bowed_window_m: float = 0.08  # ours: along a bowed stretch, this close to regrasp_m of cable
     regrasp_min_along_m: float = 0.1  # ours: the re-grasp is this far from the sliding arm's jaws at least

@@ -309,18 +309,31 @@ async def _regrasp_on_table(
 
 
 def _laid_stretch(
-    ctx: TrialContext, frame: Frame, valid: np.ndarray, p_pos: np.ndarray, s_pos: np.ndarray, radius_px: int
+    ctx: TrialContext,
+    frame: Frame,
+    valid: np.ndarray,
+    p_pos: np.ndarray,
+    s_pos: np.ndarray,
+    held_m: float,
+    radius_px: int,
 ) -> tuple[tuple[int, int], np.ndarray]:
     """The seed pixel and the strand (pixels v, u) of the stretch laid down from the pulling arm's jaws: the
-    gripper above them hides the cable under them, so the strands seen around them are the stretch and the traced
-    cable behind it; the stretch is the one that runs nearest the sliding arm's jaws."""
+    gripper above them hides the cable under them, so the strands seen around them are the stretch, the traced
+    cable behind it and any other cable lying there. The stretch is the strand that reaches the sliding arm's jaws
+    with about the held cable's length (the untraced cable reaches them too, with more); failing that, the one
+    that runs nearest them. Cable rising toward the released jaws and specks shorter than
+    ``regrasp_min_strand_m`` seed nothing (each once used up a try)."""
     c = ctx.cfg.tracing
+    mpp = metres_per_px(frame)
     vs, us = np.nonzero(valid)
     (pu, pv), _ = frame.camera.project(p_pos)
     d = np.hypot(us - pu, vs - pv)
-    near = np.flatnonzero(d < max(c.regrasp_seed_m / metres_per_px(frame), float(d.min()) + 1.0))
+    near = np.flatnonzero(d < max(c.regrasp_seed_m / mpp, float(d.min()) + 1.0))
+    near = near[frame.points[vs[near], us[near], 2] < c.regrasp_on_table_radii * ctx.cable_radius_m]
+    min_px = c.regrasp_min_strand_m * 2 * ctx.cable_radius_m / mpp**2  # pixels a strand that long covers
     taken = np.zeros(valid.shape, bool)
-    best: tuple[float, tuple[int, int], np.ndarray] | None = None
+    by_length: tuple[float, tuple[int, int], np.ndarray] | None = None
+    by_reach: tuple[float, tuple[int, int], np.ndarray] | None = None
     tries = 0
     for k in near[np.argsort(d[near])]:
         if taken[vs[k], us[k]]:
@@ -329,13 +342,22 @@ def _laid_stretch(
         strand = strand_pixels(frame, valid, seed, radius_px, ctx.cfg.grasp.strand_step_m)
         taken[strand[:, 0], strand[:, 1]] = True
         taken[vs[k], us[k]] = True
-        if len(strand):
-            reach = float(np.linalg.norm(frame.points[strand[:, 0], strand[:, 1], :2] - s_pos[:2], axis=1).min())
-            if best is None or reach < best[0]:
-                best = (reach, seed, strand)
+        if len(strand) < min_px:
+            continue
+        to_jaws = np.linalg.norm(frame.points[strand[:, 0], strand[:, 1], :2] - s_pos[:2], axis=1)
+        reach = float(to_jaws.min())
+        if by_reach is None or reach < by_reach[0]:
+            by_reach = (reach, seed, strand)
+        at_jaws = np.flatnonzero(to_jaws < c.regrasp_jaws_m)
+        if len(at_jaws):
+            along = strand_arclength(frame, strand, seed)[at_jaws] + to_jaws[at_jaws]
+            miss = abs(float(along.min()) - held_m)
+            if by_length is None or miss < by_length[0]:
+                by_length = (miss, seed, strand)
         tries += 1
         if tries >= c.regrasp_seed_tries:
             break
+    best = by_length or by_reach
     if best is None:
         return (int(us[0]), int(vs[0])), np.zeros((0, 2), dtype=np.int64)
     return best[1], best[2]
@@ -367,7 +389,13 @@ def _regrasp_target(
         return None
     span = float(np.linalg.norm(p_pos[:2] - s_pos[:2]))
     seed, strand = _laid_stretch(
-        ctx, frame, valid, p_pos, s_pos, int(max(span, held_m) / metres_per_px(frame)) + c.regrasp_strand_pad_px
+        ctx,
+        frame,
+        valid,
+        p_pos,
+        s_pos,
+        held_m,
+        int(max(span, held_m) / metres_per_px(frame)) + c.regrasp_strand_pad_px,
     )
     pts = frame.points[strand[:, 0], strand[:, 1]].astype(np.float64)
     d_slider = np.linalg.norm(pts[:, :2] - s_pos[:2], axis=1)
