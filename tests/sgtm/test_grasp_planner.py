@@ -3,6 +3,7 @@ laid along a known curve (measured along the curve, not across it)."""
 
 import asyncio
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -90,6 +91,33 @@ def test_table_regrasp_follows_a_bowed_stretch_to_the_cable_it_leaves_the_slider
     line = (s_pos[:2] - p_pos[:2]) / np.linalg.norm(s_pos[:2] - p_pos[:2])
     rel = mid[:2] - p_pos[:2]
     assert abs(rel[0] * line[1] - rel[1] * line[0]) > 0.15
+
+
+def test_table_regrasp_is_not_misled_by_specks_of_cable_rising_to_the_released_jaws(bowed):
+    """Tier 0 seed 7 and tier 1 seed 10 lost traces here: the gripper above the released jaws hides the cable
+    under them, and one-pixel specks of the cable rising toward them, 6 cm up, lay nearer them than the laid
+    stretch and used up the strands tried as the stretch. Specks above the table seed nothing, and the re-grasp
+    is on the bow as without them."""
+    bench, frame, at = bowed
+    p_pos, s_pos = at(BOW_FROM_M), at(BOW_FROM_M + BOW_M)
+    depth, points = frame.depth.copy(), frame.points.copy()
+    u, v = _px(frame, p_pos)
+    hidden = int(0.03 / metres_per_px(frame))  # the gripper's shadow round the released jaws
+    vv, uu = np.ogrid[: depth.shape[0], : depth.shape[1]]
+    under = np.hypot(uu - u, vv - v) < hidden
+    depth[under], points[under] = 0.0, 0.0  # no depth there; the gray image still shows the cable
+    hid = replace(frame, depth=depth.copy(), points=points.copy())
+    clean = tracing._regrasp_target(bench.ctx, hid, Arm.RIGHT, s_pos, p_pos, held_m=BOW_M)
+    assert clean is not None
+    # more specks than tries, on the cable the gray image shows in the shadow, spread round the jaws
+    cable = np.argwhere(under & bench.ctx.perception.mask(frame))
+    for sv, su in cable[np.linspace(0, len(cable) - 1, bench.ctx.cfg.tracing.regrasp_seed_tries + 1).astype(int)]:
+        points[sv, su] = (*frame.points[sv, su, :2], 0.06)
+        depth[sv, su] = frame.camera.depth_of(points[sv, su])
+    specked = replace(frame, depth=depth, points=points)
+    got = tracing._regrasp_target(bench.ctx, specked, Arm.RIGHT, s_pos, p_pos, held_m=BOW_M)
+    assert got is not None
+    assert float(np.linalg.norm(got[0].point[:2] - clean[0].point[:2])) < 0.01
 
 
 def test_table_regrasp_refuses_a_stretch_too_short_to_gain_room(bowed):
