@@ -41,6 +41,17 @@ def _load(path: Path, sha256: str | None) -> ModelFile:
     return ModelFile.load(path, sha256)
 
 
+def _unusable(path: Path, sha256: str | None) -> str | None:
+    """Why the model file cannot be used, or None (in a worker thread: the first read imports torch)."""
+    from server.vision.learned.model_file import ModelFileError
+
+    try:
+        _load(path, sha256)
+    except ModelFileError as e:
+        return str(e)
+    return None
+
+
 def _copy_in(src: Path, dest: Path, sha: str) -> None:
     from server.vision.learned.model_file import sha256_of
 
@@ -94,9 +105,9 @@ async def register(
     """Copy a model file into the registry and record it; a file already registered (same sha256) is a 409."""
     src = Path(src)
     # refuses a foreign, truncated or mismatching file by name; off the event loop (torch reads it)
-    from server.vision.learned.model_file import sha256_of
-
     model = await asyncio.to_thread(_load, src, sha256)
+    from server.vision.learned.model_file import sha256_of  # loaded by now, in the thread
+
     sha = sha256 if sha256 is not None else await asyncio.to_thread(sha256_of, src)
     rel = Path(MODELS_DIR) / f"{model.net.role.value}-{model.net.arch.value}-{sha[:12]}.pt"
     dest = Path(data_dir) / rel
@@ -140,14 +151,11 @@ async def _get(s: AsyncSession, model_id: int) -> ModelEntry:
 async def activate(sm: async_sessionmaker, data_dir: Path, model_id: int) -> ModelEntry:
     """Make ``model_id`` its role's active model, after checking its file against its sha256; on a mismatch
     nothing changes and the error names it."""
-    from server.vision.learned.model_file import ModelFileError
-
     async with sm() as s:
         entry = await _get(s, model_id)
-        try:
-            await asyncio.to_thread(_load, model_path(data_dir, entry), entry.sha256)
-        except ModelFileError as e:
-            raise RegistryError(f"model {model_id} cannot be activated: {e}") from None
+        problem = await asyncio.to_thread(_unusable, model_path(data_dir, entry), entry.sha256)
+        if problem is not None:
+            raise RegistryError(f"model {model_id} cannot be activated: {problem}")
         await s.execute(
             update(ModelEntry)
             .where(ModelEntry.role == entry.role, ModelEntry.active, ModelEntry.id != entry.id)
